@@ -1,0 +1,6 @@
+add_executable(bench_conv_cpu bench_conv_cpu.cpp)
+target_link_libraries(bench_conv_cpu PRIVATE scatterconv::scatterconv benchmark::benchmark)
+target_compile_options(bench_conv_cpu PRIVATE -Wall -Wextra)
+if(TARGET scatterconv::cuda AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/cuda/CMakeLists.txt)
+  add_subdirectory(cuda)
+endif()

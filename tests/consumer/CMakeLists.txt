@@ -1,0 +1,10 @@
+# A project outside scatterconv that uses it, either installed or as a subdirectory.
+cmake_minimum_required(VERSION 3.18)
+project(scatterconv_consumer LANGUAGES CXX)
+if(SCATTERCONV_SOURCE)
+  add_subdirectory(${SCATTERCONV_SOURCE} scatterconv)
+else()
+  find_package(scatterconv 0.1 CONFIG REQUIRED)
+endif()
+add_executable(consumer main.cpp)
+target_link_libraries(consumer PRIVATE scatterconv::scatterconv)
