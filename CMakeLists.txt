@@ -13,6 +13,8 @@ option(SCATTERCONV_BUILD_BENCHMARKS "Build the Google Benchmark binaries" ${SCAT
 option(SCATTERCONV_BUILD_EXAMPLES "Build the example programs" ${SCATTERCONV_TOP_LEVEL})
 option(SCATTERCONV_USE_OPENMP "Link OpenMP into scatterconv::scatterconv when found" ON)
 option(SCATTERCONV_SANITIZE "Build tests and examples with AddressSanitizer and UBSan" OFF)
+option(SCATTERCONV_ENABLE_CUDA "Build the CUDA backend (scatterconv::cuda) when nvcc is found" ON)
+option(SCATTERCONV_NATIVE_ARCH "Compile benchmarks and the demo for this machine's CPU (-march=native)" ON)
 
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
@@ -45,9 +47,11 @@ install(DIRECTORY include/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
 install(TARGETS scatterconv EXPORT scatterconvTargets)
 
 # --- the CUDA backend: scatterconv::cuda, when a CUDA compiler is found ---------------------
-include(CheckLanguage)
-check_language(CUDA)
-if(CMAKE_CUDA_COMPILER AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/cuda/CMakeLists.txt)
+if(SCATTERCONV_ENABLE_CUDA)
+  include(CheckLanguage)
+  check_language(CUDA)
+endif()
+if(SCATTERCONV_ENABLE_CUDA AND CMAKE_CUDA_COMPILER AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/cuda/CMakeLists.txt)
   add_subdirectory(cuda)
 endif()
 
