@@ -5,5 +5,6 @@ if(TARGET scatterconv::cuda AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/cuda/CMakeLis
   add_subdirectory(cuda)
 endif()
 if(SCATTERCONV_NATIVE_ARCH)
-  target_compile_options(bench_conv_cpu PRIVATE -march=native)
+  # GCC 12 warns falsely inside its own AVX-512 intrinsics when Eigen uses them.
+  target_compile_options(bench_conv_cpu PRIVATE -march=native -Wno-maybe-uninitialized)
 endif()

@@ -133,8 +133,9 @@ BENCHMARK(BM_GemmEigen)->Apply(channel_args);
 
 // --- the whole backbone of DESIGN.md, random weights -----------------------------------------
 // Three blocks (a stride-2 sparse conv, then 3, 5, 5 submanifold convs; 64, 128, 256 channels),
-// three transposed upsamples to stride 2 (128 channels each: 1x1/1, 2x2/2, 4x4/4), the sparse
-// concat, and the 1x1 head (21 layers x 2 yaws x (1 score + 7 box + 2 direction) = 420 outputs).
+// three transposed upsamples to stride 2 (128 channels each: 1x1/1, 2x2/2, 4x4/4) and the sparse
+// concat; then, timed apart, the 1x1 head (21 layers x 2 yaws x (1 score + 7 box + 2 direction)
+// = 420 outputs) at the concat's sites.
 struct Layer {
   enum Kind { sparse, submanifold, transposed } kind;
   int cin, cout;
@@ -187,10 +188,7 @@ SparseTensor<float> run_sparse(const Backbone& net, const SparseTensor<float>& p
     const auto& u = net.up[b];
     cpu::sparse_conv_transpose2d_into(x, u.weight.data(), u.bias.data(), u.cout, u.params, true, ups[b], nullptr, &ws);
   }
-  auto cat = sparse_concat<float>({&ups[0], &ups[1], &ups[2]});
-  const SiteIndex cat_index(cat);
-  cpu::submanifold_conv2d_into(cat, cat_index, net.head.weight.data(), net.head.bias.data(), net.head.cout, net.head.params, false, y, &ws);
-  return y;
+  return sparse_concat<float>({&ups[0], &ups[1], &ups[2]});
 }
 
 DenseTensor<float> run_dense(const Backbone& net, const DenseTensor<float>& pillars) {
@@ -204,7 +202,7 @@ DenseTensor<float> run_dense(const Backbone& net, const DenseTensor<float>& pill
   for (int64_t p = 0; p < cat.pixels(); ++p)
     for (int b = 0; b < 3; ++b)
       std::copy_n(ups[b].data.data() + p * 128, 128, cat.data.data() + p * 384 + b * 128);
-  return dense::conv2d_im2col(cat, net.head.weight.data(), net.head.bias.data(), net.head.cout, net.head.params, false);
+  return cat;
 }
 
 void BM_BackboneSparse(benchmark::State& st) {
@@ -217,7 +215,7 @@ void BM_BackboneSparse(benchmark::State& st) {
     benchmark::DoNotOptimize(out.features.data());
   }
   st.SetLabel(layout_name(layout_of(st)));
-  st.counters["head_sites"] = double(out_sites);
+  st.counters["concat_sites"] = double(out_sites);
 }
 
 void BM_BackboneDense(benchmark::State& st) {
@@ -229,12 +227,41 @@ void BM_BackboneDense(benchmark::State& st) {
   st.SetLabel(layout_name(layout_of(st)));
 }
 
+// The 1x1 head on the backbone's output: at the concat's active sites, or on the dense map.
+void BM_HeadSparse(benchmark::State& st) {
+  const auto& s = scene(layout_of(st), 64);
+  cpu::Workspace<float> ws;
+  const auto features = run_sparse(backbone(), s.sparse, ws);
+  const SiteIndex index(features);
+  const auto& h = backbone().head;
+  SparseTensor<float> out;
+  for (auto _ : st) {
+    cpu::submanifold_conv2d_into(features, index, h.weight.data(), h.bias.data(), h.cout, h.params, false, out, &ws);
+    benchmark::DoNotOptimize(out.features.data());
+  }
+  st.SetLabel(layout_name(layout_of(st)));
+  st.counters["sites"] = double(features.num_sites());
+}
+
+void BM_HeadDense(benchmark::State& st) {
+  const auto& s = scene(layout_of(st), 64);
+  const auto features = run_dense(backbone(), s.dense);
+  const auto& h = backbone().head;
+  for (auto _ : st) {
+    auto out = dense::conv2d_im2col(features, h.weight.data(), h.bias.data(), h.cout, h.params, false);
+    benchmark::DoNotOptimize(out.data.data());
+  }
+  st.SetLabel(layout_name(layout_of(st)));
+}
+
 void layout_args(benchmark::internal::Benchmark* b) {
   b->Arg(int(SiteLayout::uniform))->Arg(int(SiteLayout::lidar))->ArgNames({"layout"});
   b->Unit(benchmark::kMillisecond)->UseRealTime();
 }
 BENCHMARK(BM_BackboneSparse)->Apply(layout_args);
 BENCHMARK(BM_BackboneDense)->Apply(layout_args);
+BENCHMARK(BM_HeadSparse)->Apply(layout_args);
+BENCHMARK(BM_HeadDense)->Apply(layout_args);
 
 }  // namespace
 

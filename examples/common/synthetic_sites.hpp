@@ -1,6 +1,6 @@
 // Synthetic pillar grids for the demo and the benchmarks: exactly N active sites on a grid,
-// either uniform at random or LiDAR-like (arcs of returns at several ranges from a sensor on the
-// left edge looking along +x, plus compact blobs for objects), with random features.
+// either uniform at random or LiDAR-like (the cells hit by a forward-looking sensor's rays),
+// with random features.
 #pragma once
 
 #include <algorithm>
@@ -30,19 +30,33 @@ inline SparseTensor<float> synthetic_sites(int height, int width, int64_t n, int
   if (layout == SiteLayout::uniform) {
     while (placed < n) put(int(u(rng) * height), int(u(rng) * width));
   } else {
-    std::normal_distribution<double> g(0.0, 1.0);
-    const double half_fov = 35.2 * M_PI / 180.0;
+    // Rays of a forward-looking sensor (70.4 x 77.2 deg field of view, directions uniform in
+    // angle) 8 m above flat ground, with a wall 60 m ahead and a few poles, binned into the
+    // grid's cells (0.16 m, x forward from the sensor at the left edge, y centred). Rays are
+    // added until exactly n cells hold a return: dense near the sensor, scattered far away,
+    // lines on the wall, as a real frame's pillars are.
+    const double cell = 0.16, height_above_ground = 8.0, max_range = 90.0;
+    const double half_az = 35.2 * M_PI / 180.0, half_el = 38.6 * M_PI / 180.0;
+    const double poles[4][2] = {{18.0, -6.0}, {27.0, 9.0}, {41.0, -15.0}, {52.0, 3.0}};
     while (placed < n) {
-      if (u(rng) < 0.6) {  // a scan arc: a range ring inside the field of view
-        const double r = 10 + u(rng) * (width - 10), a0 = (2 * u(rng) - 1) * half_fov;
-        for (int k = 0; k < 40; ++k) {
-          const double a = a0 + k * 0.6 / r;
-          put(int(height / 2 + r * std::sin(a)), int(r * std::cos(a)));
-        }
-      } else {  // an object: a compact blob
-        const double cy = u(rng) * height, cx = u(rng) * width, s = 1 + 3 * u(rng);
-        for (int k = 0; k < 30; ++k) put(int(cy + s * g(rng)), int(cx + s * g(rng)));
+      const double az = (2 * u(rng) - 1) * half_az, el = (2 * u(rng) - 1) * half_el;
+      const double dx = std::cos(el) * std::cos(az), dy = std::cos(el) * std::sin(az), dz = std::sin(el);
+      double t = max_range;
+      if (dz < 0) t = std::min(t, height_above_ground / -dz);  // ground
+      if (dx > 0) {                                             // wall at x = 60, |y + 5| < 15, z < 5
+        const double tw = 60.0 / dx;
+        if (std::abs(tw * dy + 5) < 15 && tw * dz < 5) t = std::min(t, tw);
       }
+      for (const auto& p : poles) {  // poles of radius 0.3 m
+        const double b = dx * p[0] + dy * p[1], c = p[0] * p[0] + p[1] * p[1] - 0.09;
+        const double a = dx * dx + dy * dy, disc = b * b - a * c;
+        if (a > 0 && disc >= 0) {
+          const double tp = (b - std::sqrt(disc)) / a;
+          if (tp > 0 && tp * dz < 6) t = std::min(t, tp);
+        }
+      }
+      if (t >= max_range) continue;  // sky
+      put(int(std::floor((t * dy + height * cell / 2) / cell)), int(std::floor(t * dx / cell)));
     }
   }
   SparseTensor<float> t;

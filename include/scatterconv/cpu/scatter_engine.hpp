@@ -51,42 +51,84 @@ void site_products(const T* x, int64_t rows, int cin, const T* packed, int64_t c
   }
 }
 
+// First input row whose raster key is >= key (inputs are in raster order).
+inline int64_t lower_bound_site(const int32_t* coords, int64_t n, int64_t key, int height,
+                                int width) {
+  int64_t lo = 0, hi = n;
+  while (lo < hi) {
+    const int64_t mid = (lo + hi) / 2;
+    const int32_t* c = coords + 3 * mid;
+    if (raster_key(c[0], c[1], c[2], height, width) < key)
+      lo = mid + 1;
+    else
+      hi = mid;
+  }
+  return lo;
+}
+
 // out (out_index.num_sites() x cout) = bias + scatter of the products of input's sites; ReLU
-// last. Every output element is written.
+// last. Every output element is written. out_coords are the output sites (raster order).
+//
+// Each thread owns a contiguous range of output rows and visits only the band of input rows
+// whose taps can reach that range (found by binary search, since both lists are raster
+// ordered), adding into its own rows alone, tap by tap. No two threads write one row, no
+// barrier separates the taps, and every output sums its contributions in tap order whatever
+// the partition: the bits do not depend on the thread count.
 template <class T>
 void scatter_conv(const SparseTensor<T>& input, const T* weight, const T* bias, int cout,
-                  const TapGeometry& geometry, const SiteIndex& out_index, bool relu, T* out,
-                  Workspace<T>& ws) {
+                  const TapGeometry& geometry, const SiteIndex& out_index,
+                  const int32_t* out_coords, bool relu, T* out, Workspace<T>& ws) {
   const int taps = geometry.taps(), cin = input.channels;
   const int64_t n_in = input.num_sites(), n_out = out_index.num_sites();
   const int64_t cols = int64_t(taps) * cout;
-
-  for (int64_t r = 0; r < n_out; ++r)
-    for (int o = 0; o < cout; ++o) out[r * cout + o] = bias ? bias[o] : T(0);
   if (n_in > 0) {
     pack_weight(weight, taps, cin, cout, ws.packed_weight);
     ws.products.resize(size_t(n_in * cols));
     site_products(input.features.data(), n_in, cin, ws.packed_weight.data(), cols,
                   ws.products.data());
-    const T* products = ws.products.data();
-    const int32_t* coords = input.coords.data();
+  }
+  const T* products = ws.products.data();
+  const int32_t* coords = input.coords.data();
 #pragma omp parallel
-    for (int t = 0; t < taps; ++t) {
-      // The implicit barrier at the end of each omp for keeps taps in order.
-#pragma omp for schedule(static)
-      for (int64_t r = 0; r < n_in; ++r) {
-        int oy, ox;
-        if (!geometry.target(coords[3 * r + 1], coords[3 * r + 2], t, oy, ox)) continue;
-        const int32_t row = out_index(coords[3 * r], oy, ox);
-        if (row < 0) continue;  // submanifold: the product lands on an inactive site
-        T* dst = out + int64_t(row) * cout;
-        const T* src = products + r * cols + int64_t(t) * cout;
-        for (int o = 0; o < cout; ++o) dst[o] += src[o];
+  {
+    int threads = 1, me = 0;
+#if defined(_OPENMP)
+    threads = omp_get_num_threads();
+    me = omp_get_thread_num();
+#endif
+    const int64_t o0 = n_out * me / threads, o1 = n_out * (me + 1) / threads;
+    for (int64_t r = o0; r < o1; ++r)
+      for (int o = 0; o < cout; ++o) out[r * cout + o] = bias ? bias[o] : T(0);
+    if (o0 < o1 && n_in > 0) {
+      int iy_lo, iy_hi;
+      geometry.input_rows_reaching(out_coords[3 * o0 + 1], out_coords[3 * (o1 - 1) + 1], iy_lo,
+                                   iy_hi);
+      const int h = input.height, w = input.width;
+      const int64_t r0 = lower_bound_site(
+          coords, n_in, raster_key(out_coords[3 * o0], std::max(iy_lo, 0), 0, h, w), h, w);
+      const int64_t r1 = lower_bound_site(
+          coords, n_in,
+          iy_hi >= h ? raster_key(out_coords[3 * (o1 - 1)] + 1, 0, 0, h, w)
+                     : raster_key(out_coords[3 * (o1 - 1)], iy_hi + 1, 0, h, w),
+          h, w);
+      for (int t = 0; t < taps; ++t) {
+        const int m = t / geometry.kernel_w, n = t % geometry.kernel_w;
+        for (int64_t r = r0; r < r1; ++r) {
+          const int oy = geometry.target_y(coords[3 * r + 1], m);
+          if (oy < 0) continue;
+          const int ox = geometry.target_x(coords[3 * r + 2], n);
+          if (ox < 0) continue;
+          const int64_t row = out_index(coords[3 * r], oy, ox);
+          if (row < o0 || row >= o1) continue;  // inactive (-1), or another thread's row
+          T* dst = out + row * cout;
+          const T* src = products + r * cols + int64_t(t) * cout;
+          for (int o = 0; o < cout; ++o) dst[o] += src[o];
+        }
       }
     }
+    if (relu)
+      for (int64_t i = o0 * cout; i < o1 * cout; ++i) out[i] = std::max(out[i], T(0));
   }
-  if (relu)
-    for (int64_t i = 0; i < n_out * cout; ++i) out[i] = std::max(out[i], T(0));
 }
 
 // Marks every output position that at least one active input reaches and turns the marks into

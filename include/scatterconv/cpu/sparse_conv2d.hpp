@@ -25,8 +25,8 @@ void sparse_conv2d_into(const SparseTensor<T>& input, const scatterconv::detail:
   detail::shape_output(output, input.batch, grid[0], grid[1], out_channels);
   output.features.resize(size_t(index.num_sites()) * out_channels);
   Workspace<T> local_ws;
-  detail::scatter_conv(input, weight, bias, out_channels, geometry, index, relu,
-                       output.features.data(), workspace ? *workspace : local_ws);
+  detail::scatter_conv(input, weight, bias, out_channels, geometry, index,
+                       output.coords.data(), relu, output.features.data(), workspace ? *workspace : local_ws);
 }
 
 template <class T>

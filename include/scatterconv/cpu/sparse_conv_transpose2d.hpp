@@ -27,8 +27,8 @@ void sparse_conv_transpose2d_into(const SparseTensor<T>& input,
   detail::shape_output(output, input.batch, grid[0], grid[1], out_channels);
   output.features.resize(size_t(index.num_sites()) * out_channels);
   Workspace<T> local_ws;
-  detail::scatter_conv(input, weight, bias, out_channels, geometry, index, relu,
-                       output.features.data(), workspace ? *workspace : local_ws);
+  detail::scatter_conv(input, weight, bias, out_channels, geometry, index,
+                       output.coords.data(), relu, output.features.data(), workspace ? *workspace : local_ws);
 }
 
 template <class T>

@@ -30,8 +30,8 @@ void submanifold_conv2d_into(const SparseTensor<T>& input, const SiteIndex& inde
   detail::shape_output(output, input.batch, input.height, input.width, out_channels);
   output.features.resize(size_t(input.num_sites()) * out_channels);
   Workspace<T> local_ws;
-  detail::scatter_conv(input, weight, bias, out_channels, geometry, index, relu,
-                       output.features.data(), workspace ? *workspace : local_ws);
+  detail::scatter_conv(input, weight, bias, out_channels, geometry, index,
+                       output.coords.data(), relu, output.features.data(), workspace ? *workspace : local_ws);
 }
 
 template <class T>
