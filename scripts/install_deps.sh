@@ -3,7 +3,8 @@
 # that are missing. Needs root or sudo for apt-get.
 set -euo pipefail
 packages=(build-essential cmake libeigen3-dev catch2 libbenchmark-dev nlohmann-json3-dev
-          clang libclang-rt-14-dev libomp-dev python3-pip)
+          clang libclang-rt-14-dev libomp-dev python3-pip
+          python3-torch python3-numpy python3-pytest)
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

@@ -36,6 +36,8 @@ add_test(NAME consumer_add_subdirectory
           -DWORK=${CMAKE_CURRENT_BINARY_DIR}/consumer_add_subdirectory -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run.cmake)
 set_tests_properties(consumer_find_package consumer_add_subdirectory PROPERTIES LABELS packaging)
 
+add_subdirectory(torch_reference)
+
 if(TARGET scatterconv::cuda)
   add_subdirectory(cuda)
 endif()
