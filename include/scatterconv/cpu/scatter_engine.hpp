@@ -9,47 +9,21 @@
 // tap order: the result does not depend on the thread count.
 #pragma once
 
-#include <Eigen/Core>
 #include <algorithm>
 #include <cstdint>
 #include <cstring>
 #include <vector>
 
 #include "scatterconv/cpu/workspace.hpp"
-#include "scatterconv/detail/parallel.hpp"
+#include "scatterconv/detail/gemm.hpp"
 #include "scatterconv/site_index.hpp"
 #include "scatterconv/sparse_tensor.hpp"
 #include "scatterconv/tap_geometry.hpp"
 
 namespace scatterconv::cpu::detail {
 
-using scatterconv::detail::kGemmRowChunk;
-using scatterconv::detail::num_chunks;
-
-// Wp[c, t Cout + o] = W[t, c, o]: the kernel_h x kernel_w x Cin x Cout weight as one GEMM operand.
-template <class T>
-void pack_weight(const T* weight, int taps, int cin, int cout, std::vector<T>& packed) {
-  packed.resize(size_t(cin) * taps * cout);
-  for (int t = 0; t < taps; ++t)
-    for (int c = 0; c < cin; ++c)
-      std::memcpy(&packed[(size_t(c) * taps + t) * cout], weight + (size_t(t) * cin + c) * cout,
-                  sizeof(T) * size_t(cout));
-}
-
-// P = X * Wp in fixed chunks of rows, each chunk a single-threaded Eigen product (Eigen does not
-// parallelise inside an OpenMP region with more than one thread).
-template <class T>
-void site_products(const T* x, int64_t rows, int cin, const T* packed, int64_t cols, T* products) {
-  using Mat = Eigen::Matrix<T, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
-  const Eigen::Map<const Mat> wp(packed, cin, cols);
-  const int64_t chunks = num_chunks(rows, kGemmRowChunk);
-#pragma omp parallel for schedule(static)
-  for (int64_t k = 0; k < chunks; ++k) {
-    const int64_t r0 = k * kGemmRowChunk, n = std::min(kGemmRowChunk, rows - r0);
-    Eigen::Map<Mat> p(products + r0 * cols, n, cols);
-    p.noalias() = Eigen::Map<const Mat>(x + r0 * cin, n, cin) * wp;
-  }
-}
+using scatterconv::detail::pack_weight;
+using scatterconv::detail::site_products;
 
 // First input row whose raster key is >= key (inputs are in raster order).
 inline int64_t lower_bound_site(const int32_t* coords, int64_t n, int64_t key, int height,

@@ -2,8 +2,7 @@
 // active input reaches, so the active set dilates. Any kernel, stride, padding and dilation.
 #pragma once
 
-#include "scatterconv/cpu/operator_checks.hpp"
-#include "scatterconv/cpu/scatter_engine.hpp"
+#include "scatterconv/cpu/reaching_conv.hpp"
 
 namespace scatterconv::cpu {
 
@@ -15,18 +14,8 @@ void sparse_conv2d_into(const SparseTensor<T>& input, const scatterconv::detail:
                         const scatterconv::detail::identity_t<T>* bias, int out_channels,
                         const Conv2dParams& params, bool relu, SparseTensor<T>& output,
                         SiteIndex* output_index = nullptr, Workspace<T>* workspace = nullptr) {
-  constexpr const char* op = "cpu::sparse_conv2d";
-  detail::check_operator_args(op, input, weight, out_channels, params, &output);
-  const auto grid = conv_output_grid(input.height, input.width, params, op);
-  const auto geometry = TapGeometry::make(params, grid[0], grid[1], ConvDirection::forward);
-  SiteIndex local_index;
-  SiteIndex& index = output_index ? *output_index : local_index;
-  detail::reached_sites(input, geometry, index, output.coords);
-  detail::shape_output(output, input.batch, grid[0], grid[1], out_channels);
-  output.features.resize(size_t(index.num_sites()) * out_channels);
-  Workspace<T> local_ws;
-  detail::scatter_conv(input, weight, bias, out_channels, geometry, index,
-                       output.coords.data(), relu, output.features.data(), workspace ? *workspace : local_ws);
+  detail::reaching_conv_into("cpu::sparse_conv2d", ConvDirection::forward, input, weight, bias,
+                             out_channels, params, relu, output, output_index, workspace);
 }
 
 template <class T>

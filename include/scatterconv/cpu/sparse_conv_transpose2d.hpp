@@ -3,8 +3,7 @@
 // kernel == stride (PointPillars' upsampling) no two inputs meet.
 #pragma once
 
-#include "scatterconv/cpu/operator_checks.hpp"
-#include "scatterconv/cpu/scatter_engine.hpp"
+#include "scatterconv/cpu/reaching_conv.hpp"
 
 namespace scatterconv::cpu {
 
@@ -17,18 +16,9 @@ void sparse_conv_transpose2d_into(const SparseTensor<T>& input,
                                   const Conv2dParams& params, bool relu, SparseTensor<T>& output,
                                   SiteIndex* output_index = nullptr,
                                   Workspace<T>* workspace = nullptr) {
-  constexpr const char* op = "cpu::sparse_conv_transpose2d";
-  detail::check_operator_args(op, input, weight, out_channels, params, &output);
-  const auto grid = conv_transpose_output_grid(input.height, input.width, params, op);
-  const auto geometry = TapGeometry::make(params, grid[0], grid[1], ConvDirection::transposed);
-  SiteIndex local_index;
-  SiteIndex& index = output_index ? *output_index : local_index;
-  detail::reached_sites(input, geometry, index, output.coords);
-  detail::shape_output(output, input.batch, grid[0], grid[1], out_channels);
-  output.features.resize(size_t(index.num_sites()) * out_channels);
-  Workspace<T> local_ws;
-  detail::scatter_conv(input, weight, bias, out_channels, geometry, index,
-                       output.coords.data(), relu, output.features.data(), workspace ? *workspace : local_ws);
+  detail::reaching_conv_into("cpu::sparse_conv_transpose2d", ConvDirection::transposed, input,
+                             weight, bias, out_channels, params, relu, output, output_index,
+                             workspace);
 }
 
 template <class T>

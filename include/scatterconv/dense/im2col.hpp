@@ -10,7 +10,7 @@
 #include "scatterconv/conv_params.hpp"
 #include "scatterconv/convert.hpp"
 #include "scatterconv/dense_tensor.hpp"
-#include "scatterconv/detail/parallel.hpp"
+#include "scatterconv/detail/gemm.hpp"
 
 namespace scatterconv::dense {
 
@@ -96,22 +96,10 @@ DenseTensor<T> conv_transpose2d_col2im(const DenseTensor<T>& input,
   DenseTensor<T> out(input.batch, grid[0], grid[1], out_channels);
   const int cin = input.channels, taps = params.kernel_volume();
   const int64_t cols = int64_t(taps) * out_channels, pixels = input.pixels();
-  // Wp[c, t Cout + o] = W[t, c, o]
-  std::vector<T> packed(size_t(cin) * cols);
-  for (int t = 0; t < taps; ++t)
-    for (int c = 0; c < cin; ++c)
-      std::copy_n(weight + (int64_t(t) * cin + c) * out_channels, out_channels,
-                  packed.data() + int64_t(c) * cols + int64_t(t) * out_channels);
-  std::vector<T> products(size_t(pixels * cols));
-  using Mat = Eigen::Matrix<T, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
-  const int64_t chunks = scatterconv::detail::num_chunks(pixels, kIm2colTile);
-#pragma omp parallel for schedule(static)
-  for (int64_t k = 0; k < chunks; ++k) {
-    const int64_t r0 = k * kIm2colTile, n = std::min(kIm2colTile, pixels - r0);
-    Eigen::Map<Mat>(products.data() + r0 * cols, n, cols).noalias() =
-        Eigen::Map<const Mat>(input.data.data() + r0 * cin, n, cin) *
-        Eigen::Map<const Mat>(packed.data(), cin, cols);
-  }
+  std::vector<T> packed, products(size_t(pixels * cols));
+  scatterconv::detail::pack_weight(weight, taps, cin, out_channels, packed);
+  scatterconv::detail::site_products(input.data.data(), pixels, cin, packed.data(), cols,
+                                     products.data());
   // Within one tap the map i -> o is injective, so a tap's pixels scatter in parallel.
 #pragma omp parallel
   for (int t = 0; t < taps; ++t) {

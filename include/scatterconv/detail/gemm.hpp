@@ -1,0 +1,40 @@
+// The GEMM both the scatter operators and the dense transposed baseline run: every tap's
+// product for every row, P = X * Wp.
+#pragma once
+
+#include <Eigen/Core>
+#include <algorithm>
+#include <cstdint>
+#include <cstring>
+#include <vector>
+
+#include "scatterconv/detail/parallel.hpp"
+
+namespace scatterconv::detail {
+
+// Wp[c, t Cout + o] = W[t, c, o]: the kernel_h x kernel_w x Cin x Cout weight as one GEMM operand.
+template <class T>
+void pack_weight(const T* weight, int taps, int cin, int cout, std::vector<T>& packed) {
+  packed.resize(size_t(cin) * taps * cout);
+  for (int t = 0; t < taps; ++t)
+    for (int c = 0; c < cin; ++c)
+      std::memcpy(&packed[(size_t(c) * taps + t) * cout], weight + (size_t(t) * cin + c) * cout,
+                  sizeof(T) * size_t(cout));
+}
+
+// P = X * Wp in fixed chunks of rows, each chunk a single-threaded Eigen product (Eigen does not
+// parallelise inside an OpenMP region with more than one thread).
+template <class T>
+void site_products(const T* x, int64_t rows, int cin, const T* packed, int64_t cols, T* products) {
+  using Mat = Eigen::Matrix<T, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+  const Eigen::Map<const Mat> wp(packed, cin, cols);
+  const int64_t chunks = num_chunks(rows, kGemmRowChunk);
+#pragma omp parallel for schedule(static)
+  for (int64_t k = 0; k < chunks; ++k) {
+    const int64_t r0 = k * kGemmRowChunk, n = std::min(kGemmRowChunk, rows - r0);
+    Eigen::Map<Mat> p(products + r0 * cols, n, cols);
+    p.noalias() = Eigen::Map<const Mat>(x + r0 * cin, n, cin) * wp;
+  }
+}
+
+}  // namespace scatterconv::detail
