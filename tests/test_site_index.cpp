@@ -37,13 +37,20 @@ TEST_CASE("marking and the exclusive prefix sum give raster-ordered sites") {
 }
 
 TEST_CASE("matches rejects an index of other sites") {
-  testing::Rng rng(testing::test_seed() + 7);
-  auto t = testing::random_sparse<float>(rng, 1, 10, 10, 2, 0.5);
+  SparseTensor<float> t;
+  t.height = t.width = 10;
+  t.channels = 1;
+  t.coords = {0, 1, 2, 0, 4, 4, 0, 7, 3};
+  t.features = {1, 2, 3};
   const SiteIndex index(t);
+  REQUIRE(index.matches(t));
   auto moved = t;
-  moved.coords.back() = moved.coords.back() == 9 ? 8 : 9;  // same count, one site elsewhere
-  if (SiteIndex(moved).num_sites() == t.num_sites() && moved.coords != t.coords)
-    REQUIRE_FALSE(index.matches(moved));
+  moved.coords.back() = 4;  // same count, the last site one cell to the right
+  REQUIRE_FALSE(index.matches(moved));
+  auto fewer = t;
+  fewer.coords.resize(6);
+  fewer.features.resize(2);
+  REQUIRE_FALSE(index.matches(fewer));
   auto bigger = t;
   bigger.width = 11;
   REQUIRE_FALSE(index.matches(bigger));
