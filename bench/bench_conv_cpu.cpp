@@ -99,7 +99,8 @@ void BM_GemmScatterChunks(benchmark::State& st) {
   std::vector<float> packed, products(size_t(s.sparse.num_sites()) * 9 * c);
   cpu::detail::pack_weight(s.weight.data(), 9, c, c, packed);
   for (auto _ : st) {
-    cpu::detail::site_products(s.sparse.features.data(), s.sparse.num_sites(), c, packed.data(), 9 * c, products.data());
+    cpu::detail::site_products(s.sparse.features.data(), s.sparse.num_sites(), c, packed.data(), 9 * c, products.data(),
+                               scatterconv::detail::kScatterChunk);
     benchmark::DoNotOptimize(products.data());
   }
   flops(st, 2.0 * s.sparse.num_sites() * 9 * c * c);

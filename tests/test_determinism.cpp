@@ -41,3 +41,36 @@ TEST_CASE("results are bitwise identical for 1 to 4 threads and across runs") {
     REQUIRE(std::memcmp(results[i].data(), results[0].data(), results[0].size() * sizeof(float)) == 0);
   }
 }
+
+TEST_CASE("thread count does not change the bits on random geometries either") {
+  // Large enough that every operator runs multi-threaded; batch 3 puts band edges across batches.
+  testing::Rng rng(testing::test_seed() + 11);
+  for (int trial = 0; trial < 6; ++trial) {
+    Conv2dParams p;
+    for (int a = 0; a < 2; ++a) {
+      p.kernel[a] = testing::uniform_int(rng, 1, 5);
+      p.stride[a] = testing::uniform_int(rng, 1, 3);
+      p.padding[a] = testing::uniform_int(rng, 0, 2);
+      p.dilation[a] = testing::uniform_int(rng, 1, 2);
+    }
+    const auto input = testing::random_sparse<float>(rng, 3, 60, 50, 24, 0.25);
+    const auto w = testing::random_values<float>(rng, size_t(p.kernel_volume()) * 24 * 20);
+    const bool transposed = trial % 2;
+    std::vector<float> results[3];
+    const int counts[3] = {1, 2, 3};
+    for (int k = 0; k < 3; ++k) {
+#if defined(_OPENMP)
+      omp_set_num_threads(counts[k]);
+#endif
+      results[k] = (transposed ? cpu::sparse_conv_transpose2d(input, w.data(), nullptr, 20, p)
+                               : cpu::sparse_conv2d(input, w.data(), nullptr, 20, p))
+                       .features;
+    }
+    INFO("trial " << trial << (transposed ? " transposed" : " forward") << " kernel " << p.kernel[0] << "x"
+                  << p.kernel[1] << " stride " << p.stride[0] << "," << p.stride[1]);
+    for (int k = 1; k < 3; ++k) {
+      REQUIRE(results[k].size() == results[0].size());
+      REQUIRE(std::memcmp(results[k].data(), results[0].data(), results[0].size() * sizeof(float)) == 0);
+    }
+  }
+}

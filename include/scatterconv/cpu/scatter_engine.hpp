@@ -23,6 +23,7 @@
 namespace scatterconv::cpu::detail {
 
 using scatterconv::detail::pack_weight;
+using scatterconv::detail::chunk_products;
 using scatterconv::detail::site_products;
 
 // First input row whose raster key is >= key (inputs are in raster order).
@@ -43,34 +44,37 @@ inline int64_t lower_bound_site(const int32_t* coords, int64_t n, int64_t key, i
 // out (out_index.num_sites() x cout) = bias + scatter of the products of input's sites; ReLU
 // last. Every output element is written. out_coords are the output sites (raster order).
 //
-// Each thread owns a contiguous range of output rows and visits only the band of input rows
-// whose taps can reach that range (found by binary search, since both lists are raster
-// ordered), adding into its own rows alone, tap by tap. No two threads write one row, no
-// barrier separates the taps, and every output sums its contributions in tap order whatever
-// the partition: the bits do not depend on the thread count.
+// Each thread owns a contiguous range of output rows. It visits the band of input rows whose
+// taps can reach that range (found by binary search: both lists are raster ordered), widened
+// to whole chunks of kScatterChunk rows counted from row 0. For each chunk it computes the
+// chunk's products (they stay in cache) and adds, tap by tap, those that land in its own rows.
+// No two threads write one row and no barrier is needed; a chunk on the border of two bands is
+// computed by both. Every output sums its contributions in (chunk, tap) order, and chunks are
+// fixed by the problem, so the bits do not depend on the thread count.
 template <class T>
 void scatter_conv(const SparseTensor<T>& input, const T* weight, const T* bias, int cout,
                   const TapGeometry& geometry, const SiteIndex& out_index,
                   const int32_t* out_coords, bool relu, T* out, Workspace<T>& ws) {
+  using scatterconv::detail::kScatterChunk;
   const int taps = geometry.taps(), cin = input.channels;
   const int64_t n_in = input.num_sites(), n_out = out_index.num_sites();
   const int64_t cols = int64_t(taps) * cout;
-  if (n_in > 0) {
-    pack_weight(weight, taps, cin, cout, ws.packed_weight);
-    ws.products.resize(size_t(n_in * cols));
-    site_products(input.features.data(), n_in, cin, ws.packed_weight.data(), cols,
-                  ws.products.data());
-  }
-  const T* products = ws.products.data();
+  if (n_in > 0) pack_weight(weight, taps, cin, cout, ws.packed_weight);
+  // Few sites do not pay for waking a second thread.
+  const int threads = n_in * cols * cin < (int64_t(1) << 18) ? 1 : scatterconv::detail::max_threads();
+  ws.products.resize(size_t(threads) * size_t(kScatterChunk * cols));
+  const T* x = input.features.data();
+  const T* packed = ws.packed_weight.data();
   const int32_t* coords = input.coords.data();
-#pragma omp parallel
+#pragma omp parallel num_threads(threads)
   {
-    int threads = 1, me = 0;
+    int team = 1, me = 0;
 #if defined(_OPENMP)
-    threads = omp_get_num_threads();
+    team = omp_get_num_threads();
     me = omp_get_thread_num();
 #endif
-    const int64_t o0 = n_out * me / threads, o1 = n_out * (me + 1) / threads;
+    T* products = ws.products.data() + size_t(me) * size_t(kScatterChunk * cols);
+    const int64_t o0 = n_out * me / team, o1 = n_out * (me + 1) / team;
     for (int64_t r = o0; r < o1; ++r)
       for (int o = 0; o < cout; ++o) out[r * cout + o] = bias ? bias[o] : T(0);
     if (o0 < o1 && n_in > 0) {
@@ -78,25 +82,29 @@ void scatter_conv(const SparseTensor<T>& input, const T* weight, const T* bias, 
       geometry.input_rows_reaching(out_coords[3 * o0 + 1], out_coords[3 * (o1 - 1) + 1], iy_lo,
                                    iy_hi);
       const int h = input.height, w = input.width;
-      const int64_t r0 = lower_bound_site(
+      const int64_t r_lo = lower_bound_site(
           coords, n_in, raster_key(out_coords[3 * o0], std::max(iy_lo, 0), 0, h, w), h, w);
-      const int64_t r1 = lower_bound_site(
+      const int64_t r_hi = lower_bound_site(
           coords, n_in,
           iy_hi >= h ? raster_key(out_coords[3 * (o1 - 1)] + 1, 0, 0, h, w)
                      : raster_key(out_coords[3 * (o1 - 1)], iy_hi + 1, 0, h, w),
           h, w);
-      for (int t = 0; t < taps; ++t) {
-        const int m = t / geometry.kernel_w, n = t % geometry.kernel_w;
-        for (int64_t r = r0; r < r1; ++r) {
-          const int oy = geometry.target_y(coords[3 * r + 1], m);
-          if (oy < 0) continue;
-          const int ox = geometry.target_x(coords[3 * r + 2], n);
-          if (ox < 0) continue;
-          const int64_t row = out_index(coords[3 * r], oy, ox);
-          if (row < o0 || row >= o1) continue;  // inactive (-1), or another thread's row
-          T* dst = out + row * cout;
-          const T* src = products + r * cols + int64_t(t) * cout;
-          for (int o = 0; o < cout; ++o) dst[o] += src[o];
+      for (int64_t c0 = r_lo / kScatterChunk * kScatterChunk; c0 < r_hi; c0 += kScatterChunk) {
+        const int64_t rows = std::min(kScatterChunk, n_in - c0);
+        chunk_products(x, c0, rows, cin, packed, cols, products);
+        for (int t = 0; t < taps; ++t) {
+          const int m = t / geometry.kernel_w, n = t % geometry.kernel_w;
+          for (int64_t r = c0; r < c0 + rows; ++r) {
+            const int oy = geometry.target_y(coords[3 * r + 1], m);
+            if (oy < 0) continue;
+            const int ox = geometry.target_x(coords[3 * r + 2], n);
+            if (ox < 0) continue;
+            const int64_t row = out_index(coords[3 * r], oy, ox);
+            if (row < o0 || row >= o1) continue;  // inactive (-1), or another thread's row
+            T* dst = out + row * cout;
+            const T* src = products + (r - c0) * cols + int64_t(t) * cout;
+            for (int o = 0; o < cout; ++o) dst[o] += src[o];
+          }
         }
       }
     }

@@ -9,7 +9,7 @@ namespace scatterconv::cpu {
 template <class T>
 struct Workspace {
   std::vector<T> packed_weight;  // in_channels x (taps x out_channels)
-  std::vector<T> products;       // num_sites x (taps x out_channels)
+  std::vector<T> products;       // per thread: one chunk of rows x (taps x out_channels)
 };
 
 }  // namespace scatterconv::cpu

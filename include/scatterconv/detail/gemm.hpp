@@ -22,18 +22,26 @@ void pack_weight(const T* weight, int taps, int cin, int cout, std::vector<T>& p
                   sizeof(T) * size_t(cout));
 }
 
-// P = X * Wp in fixed chunks of rows, each chunk a single-threaded Eigen product (Eigen does not
-// parallelise inside an OpenMP region with more than one thread).
+// P[0..n) = X[r0 .. r0 + n) * Wp for one chunk of rows, a single-threaded Eigen product.
 template <class T>
-void site_products(const T* x, int64_t rows, int cin, const T* packed, int64_t cols, T* products) {
+void chunk_products(const T* x, int64_t r0, int64_t n, int cin, const T* packed, int64_t cols,
+                    T* products) {
   using Mat = Eigen::Matrix<T, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
-  const Eigen::Map<const Mat> wp(packed, cin, cols);
-  const int64_t chunks = num_chunks(rows, kGemmRowChunk);
+  Eigen::Map<Mat>(products, n, cols).noalias() =
+      Eigen::Map<const Mat>(x + r0 * cin, n, cin) * Eigen::Map<const Mat>(packed, cin, cols);
+}
+
+// P = X * Wp over all rows in fixed chunks of `chunk` rows, the chunks shared among threads.
+// Eigen does not parallelise inside an OpenMP region with more than one thread, so each chunk's
+// product is the same whatever the thread count.
+template <class T>
+void site_products(const T* x, int64_t rows, int cin, const T* packed, int64_t cols, T* products,
+                   int64_t chunk = kGemmRowChunk) {
+  const int64_t chunks = num_chunks(rows, chunk);
 #pragma omp parallel for schedule(static)
   for (int64_t k = 0; k < chunks; ++k) {
-    const int64_t r0 = k * kGemmRowChunk, n = std::min(kGemmRowChunk, rows - r0);
-    Eigen::Map<Mat> p(products + r0 * cols, n, cols);
-    p.noalias() = Eigen::Map<const Mat>(x + r0 * cin, n, cin) * wp;
+    const int64_t r0 = k * chunk;
+    chunk_products(x, r0, std::min(chunk, rows - r0), cin, packed, cols, products + r0 * cols);
   }
 }
 
