@@ -4,3 +4,5 @@ target_compile_options(sparse-image-demo PRIVATE -Wall -Wextra)
 if(SCATTERCONV_NATIVE_ARCH)
   target_compile_options(sparse-image-demo PRIVATE -march=native -Wno-maybe-uninitialized)
 endif()
+
+add_subdirectory(pointpillars_drone)

@@ -19,4 +19,6 @@ cmake --build build/sanitize -j"$jobs"
 # halt_on_error makes a sanitizer report fail the test that triggered it.
 export ASAN_OPTIONS=halt_on_error=1:detect_leaks=1 UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1
 (cd build/sanitize && ctest --output-on-failure -j"$jobs" -LE packaging)
+echo "== fuzzing the LAS reader (libFuzzer + ASan/UBSan, 60 s)"
+bash tests/pointpillars_drone/run_fuzz.sh "${SCATTERCONV_FUZZ_SECONDS:-60}" build/fuzz
 echo "== all tests passed"

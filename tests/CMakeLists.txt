@@ -37,6 +37,9 @@ add_test(NAME consumer_add_subdirectory
 set_tests_properties(consumer_find_package consumer_add_subdirectory PROPERTIES LABELS packaging)
 
 add_subdirectory(torch_reference)
+if(SCATTERCONV_BUILD_EXAMPLES)
+  add_subdirectory(pointpillars_drone)
+endif()
 
 if(TARGET scatterconv::cuda)
   add_subdirectory(cuda)

@@ -15,6 +15,39 @@ namespace scatterconv::examples {
 
 enum class SiteLayout { uniform, lidar };
 
+// One ray of a forward-looking sensor (70.4 x 77.2 deg field of view, directions uniform in
+// angle) 8 m above flat ground, with a wall 60 m ahead and a few poles: writes the return's
+// position (x forward, y left, z up, metres) and returns true, or false when the ray hits
+// nothing within 90 m.
+template <class Rng>
+bool synthetic_return(Rng& rng, double& x, double& y, double& z) {
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  const double height_above_ground = 8.0, max_range = 90.0;
+  const double half_az = 35.2 * M_PI / 180.0, half_el = 38.6 * M_PI / 180.0;
+  const double poles[4][2] = {{18.0, -6.0}, {27.0, 9.0}, {41.0, -15.0}, {52.0, 3.0}};
+  const double az = (2 * u(rng) - 1) * half_az, el = (2 * u(rng) - 1) * half_el;
+  const double dx = std::cos(el) * std::cos(az), dy = std::cos(el) * std::sin(az), dz = std::sin(el);
+  double t = max_range;
+  if (dz < 0) t = std::min(t, height_above_ground / -dz);  // ground
+  if (dx > 0) {                                             // wall at x = 60, |y + 5| < 15, z < 5
+    const double tw = 60.0 / dx;
+    if (std::abs(tw * dy + 5) < 15 && tw * dz < 5) t = std::min(t, tw);
+  }
+  for (const auto& p : poles) {  // poles of radius 0.3 m, 6 m tall
+    const double b = dx * p[0] + dy * p[1], c = p[0] * p[0] + p[1] * p[1] - 0.09;
+    const double a = dx * dx + dy * dy, disc = b * b - a * c;
+    if (a > 0 && disc >= 0) {
+      const double tp = (b - std::sqrt(disc)) / a;
+      if (tp > 0 && tp * dz < 6) t = std::min(t, tp);
+    }
+  }
+  if (t >= max_range) return false;  // sky
+  x = t * dx;
+  y = t * dy;
+  z = t * dz;
+  return true;
+}
+
 inline SparseTensor<float> synthetic_sites(int height, int width, int64_t n, int channels,
                                            SiteLayout layout, uint64_t seed) {
   std::mt19937_64 rng(seed);
@@ -30,34 +63,14 @@ inline SparseTensor<float> synthetic_sites(int height, int width, int64_t n, int
   if (layout == SiteLayout::uniform) {
     while (placed < n) put(int(u(rng) * height), int(u(rng) * width));
   } else {
-    // Rays of a forward-looking sensor (70.4 x 77.2 deg field of view, directions uniform in
-    // angle) 8 m above flat ground, with a wall 60 m ahead and a few poles, binned into the
-    // grid's cells (0.16 m, x forward from the sensor at the left edge, y centred). Rays are
-    // added until exactly n cells hold a return: dense near the sensor, scattered far away,
-    // lines on the wall, as a real frame's pillars are.
-    const double cell = 0.16, height_above_ground = 8.0, max_range = 90.0;
-    const double half_az = 35.2 * M_PI / 180.0, half_el = 38.6 * M_PI / 180.0;
-    const double poles[4][2] = {{18.0, -6.0}, {27.0, 9.0}, {41.0, -15.0}, {52.0, 3.0}};
-    while (placed < n) {
-      const double az = (2 * u(rng) - 1) * half_az, el = (2 * u(rng) - 1) * half_el;
-      const double dx = std::cos(el) * std::cos(az), dy = std::cos(el) * std::sin(az), dz = std::sin(el);
-      double t = max_range;
-      if (dz < 0) t = std::min(t, height_above_ground / -dz);  // ground
-      if (dx > 0) {                                             // wall at x = 60, |y + 5| < 15, z < 5
-        const double tw = 60.0 / dx;
-        if (std::abs(tw * dy + 5) < 15 && tw * dz < 5) t = std::min(t, tw);
-      }
-      for (const auto& p : poles) {  // poles of radius 0.3 m
-        const double b = dx * p[0] + dy * p[1], c = p[0] * p[0] + p[1] * p[1] - 0.09;
-        const double a = dx * dx + dy * dy, disc = b * b - a * c;
-        if (a > 0 && disc >= 0) {
-          const double tp = (b - std::sqrt(disc)) / a;
-          if (tp > 0 && tp * dz < 6) t = std::min(t, tp);
-        }
-      }
-      if (t >= max_range) continue;  // sky
-      put(int(std::floor((t * dy + height * cell / 2) / cell)), int(std::floor(t * dx / cell)));
-    }
+    // The cells hit by rays of a forward-looking sensor (synthetic_return), added until exactly
+    // n cells hold a return: dense near the sensor, scattered far away, lines on the wall, as
+    // a real frame's pillars are.
+    const double cell = 0.16;
+    double x, y, z;
+    while (placed < n)
+      if (synthetic_return(rng, x, y, z))
+        put(int(std::floor((y + height * cell / 2) / cell)), int(std::floor(x / cell)));
   }
   SparseTensor<float> t;
   t.height = height;

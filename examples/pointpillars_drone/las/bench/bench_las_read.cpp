@@ -2,9 +2,9 @@
 //
 //   bench_las_read [google-benchmark flags]
 //   env LAS_BENCH_POINTS  points in the generated file (default 20000000)
-//   env LAS_BENCH_FILE    where to put it (default /tmp/scatterconv_bench_<N>.las); an existing
-//                         file with the right count is reused, so the second run reads from page
-//                         cache without rewriting.
+//   env LAS_BENCH_FILE    where to put it (default: scatterconv_bench_<N>.las in the temp
+//                         folder, $TMPDIR or /tmp); an existing file with the right count is
+//                         reused, so a second run reads from page cache without rewriting.
 //
 // BM_ReadPoints is the measure the target (>= 50 M points/s) refers to: Reader::read
 // into las::Point, from a file in page cache. The others show where the time goes.
@@ -15,6 +15,7 @@
 #include <cstdint>
 #include <cstdio>
 #include <cstdlib>
+#include <filesystem>
 #include <fstream>
 #include <iterator>
 #include <string>
@@ -35,7 +36,10 @@ const std::string& bench_file() {
     static const std::string path = [] {
         const std::uint64_t n = bench_points();
         const char* e = std::getenv("LAS_BENCH_FILE");
-        std::string p = e ? e : "/tmp/scatterconv_bench_" + std::to_string(n) + ".las";
+        std::string p = e ? std::string(e)
+                          : (std::filesystem::temp_directory_path() /
+                             ("scatterconv_bench_" + std::to_string(n) + ".las"))
+                                .string();
         try {
             las::Reader r(p);
             if (r.header().point_count == n && r.header().point_format == 3) return p;

@@ -70,6 +70,9 @@ namespace {
 
 std::string num(std::uint64_t v) { return std::to_string(v); }
 
+// Real files carry a handful of VLRs; a count beyond this is refused rather than listed.
+constexpr std::uint32_t kMaxRecordsListed = 65536;
+
 // The signature bytes, printable, for "not a LAS file" messages.
 std::string show_bytes(const std::uint8_t* p, std::size_t n) {
     std::string s;
@@ -226,7 +229,10 @@ void Reader::open() {
     // The header is at most 375 bytes of fields we know; user bytes past that are not read.
     std::uint8_t b[hdr::kSize14] = {};
     const std::size_t have = std::size_t(std::min<std::uint64_t>(size, sizeof b));
-    if (have) std::memcpy(b, source_->fetch(0, have, b), have);
+    if (have) {
+        const std::uint8_t* got = source_->fetch(0, have, b);
+        if (got != b) std::memcpy(b, got, have);  // memory source: copy; file: already in b
+    }
 
     if (size < 4)
         fail(f, size, "truncated at byte " + num(size) +
@@ -318,7 +324,12 @@ void Reader::open() {
     }
 
     // VLRs: between the header and the point data. Their count is untrusted, so nothing is
-    // reserved up front; each must fit before the point data, which bounds the loop.
+    // reserved up front; each must fit before the point data, which bounds the loop, and the
+    // list is capped so that a crafted file cannot make it take gigabytes.
+    if (h.number_of_vlrs > kMaxRecordsListed)
+        fail(f, hdr::kNumberOfVlrs,
+             "number of VLRs " + num(h.number_of_vlrs) + " at byte 100 is over the " +
+                 num(kMaxRecordsListed) + " this reader lists");
     std::uint64_t pos = h.header_size;
     for (std::uint32_t i = 0; i < h.number_of_vlrs; ++i) {
         const std::string which = "VLR " + num(i) + " of " + num(h.number_of_vlrs);
@@ -397,6 +408,10 @@ void Reader::open() {
     };
 
     std::uint64_t explained = points_end;
+    if (h.version_minor >= 4 && h.number_of_evlrs > kMaxRecordsListed)
+        fail(f, hdr::kNumberOfEvlrs,
+             "number of EVLRs " + num(h.number_of_evlrs) + " at byte 243 is over the " +
+                 num(kMaxRecordsListed) + " this reader lists");
     if (h.version_minor >= 4 && h.number_of_evlrs > 0) {
         const std::uint64_t e = h.start_of_first_evlr;
         if (e < points_end)

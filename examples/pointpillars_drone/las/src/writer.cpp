@@ -25,6 +25,18 @@ std::string fmt(double v) {
 
 constexpr std::size_t kBufferBytes = std::size_t(1) << 20;
 
+// Today's UTC day of year (1-based) and year, from the clock alone: std::gmtime is not
+// thread-safe, and datasets are written from several threads.
+void today_utc(std::uint16_t& day, std::uint16_t& year) {
+    const std::time_t now = std::time(nullptr);
+    std::int64_t days = std::int64_t(now) / 86400;  // since 1970-01-01
+    int y = 1970;
+    auto leap = [](int v) { return (v % 4 == 0 && v % 100 != 0) || v % 400 == 0; };
+    while (days >= (leap(y) ? 366 : 365)) days -= leap(y++) ? 366 : 365;
+    day = std::uint16_t(days + 1);
+    year = std::uint16_t(y);
+}
+
 }  // namespace
 
 void choose_scale_offset(const Point* points, std::size_t n, double resolution,
@@ -81,20 +93,22 @@ Writer::Writer(const std::string& path, WriterOptions options)
         fail(0, "the VLRs do not fit before a 32-bit offset to point data (byte 0)");
     offset_to_points_ = std::uint32_t(off);
 
-    if (opt_.creation_day == 0 && opt_.creation_year == 0) {
-        const std::time_t now = std::time(nullptr);
-        if (const std::tm* t = std::gmtime(&now)) {
-            opt_.creation_day = std::uint16_t(t->tm_yday + 1);
-            opt_.creation_year = std::uint16_t(t->tm_year + 1900);
-        }
-    }
+    if (opt_.creation_day == 0 && opt_.creation_year == 0)
+        today_utc(opt_.creation_day, opt_.creation_year);
     if (!opt_.global_encoding) opt_.global_encoding = std::uint16_t(v14 ? 0x10 : 0);
 
     file_ = std::fopen(path.c_str(), "wb");
     if (!file_) fail(0, std::string("cannot be created (byte 0): ") + std::strerror(errno));
     buffer_.resize(kBufferBytes / record_length_ * record_length_);
     // A placeholder header now, so that the points land at their offset; close() rewrites it.
-    write_header();
+    try {
+        write_header();
+    } catch (...) {
+        // No destructor runs for a constructor that throws: close the file here.
+        std::fclose(file_);
+        file_ = nullptr;
+        throw;
+    }
 }
 
 Writer::~Writer() {

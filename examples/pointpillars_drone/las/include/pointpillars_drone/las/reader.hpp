@@ -7,6 +7,9 @@
 //
 // What is accepted (and why):
 //  - Signature "LASF", version 1.0..1.4, header size at least what the version defines.
+//  - At most 65536 VLRs and 65536 EVLRs, each inside its region (VLRs before the point data,
+//    EVLRs inside the file); any gap between the last VLR and the points is allowed (1.0 has
+//    a 2-byte start signature there).
 //  - Point format 0..10; the LAZ bits (0x80, 0x40) of the format byte are an error: LAZ is not
 //    supported. Any format is accepted in any version (the record layout is defined by the
 //    format alone), as laspy does.
@@ -62,7 +65,8 @@ public:
 
     // Decodes up to max_points points into out[0..n) and returns n (0 at the end).
     std::size_t read(Point* out, std::size_t max_points);
-    // Same, into a vector that is resized to the number read (its capacity is reused).
+    // Same, into a vector that is resized to the number read (its capacity is reused);
+    // max_points is what bounds the memory this takes.
     std::size_t read(std::vector<Point>& out, std::size_t max_points);
     // The raw records, record_length bytes each, extra bytes included; out is resized to
     // n * point_record_length. For fields the Point does not decode (waveform packets, extra

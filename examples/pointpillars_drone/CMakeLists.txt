@@ -1,0 +1,23 @@
+# The PointPillars drone detector: example code built on scatterconv (the library never links
+# any of it).
+#
+# Targets: pointpillars::las (LAS reader/writer, las-info), pointpillars::frames (frame
+# splitter, sensor transform, LAS framing), pointpillars::pillars (the pillarizer),
+# bench_pillarize.
+add_subdirectory(las)
+
+add_library(pointpillars_frames INTERFACE)
+add_library(pointpillars::frames ALIAS pointpillars_frames)
+target_include_directories(pointpillars_frames INTERFACE ${CMAKE_CURRENT_SOURCE_DIR}/frames/include)
+target_link_libraries(pointpillars_frames INTERFACE Eigen3::Eigen pointpillars::las)
+
+add_library(pointpillars_pillars INTERFACE)
+add_library(pointpillars::pillars ALIAS pointpillars_pillars)
+target_include_directories(pointpillars_pillars INTERFACE ${CMAKE_CURRENT_SOURCE_DIR}/pillars/include)
+target_link_libraries(pointpillars_pillars INTERFACE pointpillars::frames)
+
+if(benchmark_FOUND)
+  add_executable(bench_pillarize pillars/bench_pillarize.cpp)
+  target_link_libraries(bench_pillarize PRIVATE pointpillars::pillars scatterconv::scatterconv benchmark::benchmark)
+  target_compile_options(bench_pillarize PRIVATE -Wall -Wextra)
+endif()
