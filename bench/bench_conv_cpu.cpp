@@ -175,21 +175,30 @@ const Backbone& backbone() {
   return b;
 }
 
-SparseTensor<float> run_sparse(const Backbone& net, const SparseTensor<float>& pillars, cpu::Workspace<float>& ws) {
-  SparseTensor<float> x = pillars, y, ups[3];
+// The buffers of one sparse backbone pass, kept across frames as a detector keeps them: the
+// steady state allocates nothing.
+struct SparseRun {
+  SparseTensor<float> x, y, ups[3], cat;
   SiteIndex index;
+  cpu::Workspace<float> ws;
+};
+
+const SparseTensor<float>& run_sparse(const Backbone& net, const SparseTensor<float>& pillars, SparseRun& run) {
+  const SparseTensor<float>* in = &pillars;
   for (int b = 0; b < 3; ++b) {
     for (const auto& l : net.blocks[b]) {
       if (l.kind == Layer::sparse)
-        cpu::sparse_conv2d_into(x, l.weight.data(), l.bias.data(), l.cout, l.params, true, y, &index, &ws);
+        cpu::sparse_conv2d_into(*in, l.weight.data(), l.bias.data(), l.cout, l.params, true, run.y, &run.index, &run.ws);
       else
-        cpu::submanifold_conv2d_into(x, index, l.weight.data(), l.bias.data(), l.cout, l.params, true, y, &ws);
-      std::swap(x, y);
+        cpu::submanifold_conv2d_into(*in, run.index, l.weight.data(), l.bias.data(), l.cout, l.params, true, run.y, &run.ws);
+      std::swap(run.x, run.y);
+      in = &run.x;
     }
     const auto& u = net.up[b];
-    cpu::sparse_conv_transpose2d_into(x, u.weight.data(), u.bias.data(), u.cout, u.params, true, ups[b], nullptr, &ws);
+    cpu::sparse_conv_transpose2d_into(run.x, u.weight.data(), u.bias.data(), u.cout, u.params, true, run.ups[b], nullptr, &run.ws);
   }
-  return sparse_concat<float>({&ups[0], &ups[1], &ups[2]});
+  sparse_concat_into<float>({&run.ups[0], &run.ups[1], &run.ups[2]}, run.cat);
+  return run.cat;
 }
 
 DenseTensor<float> run_dense(const Backbone& net, const DenseTensor<float>& pillars) {
@@ -208,10 +217,10 @@ DenseTensor<float> run_dense(const Backbone& net, const DenseTensor<float>& pill
 
 void BM_BackboneSparse(benchmark::State& st) {
   const auto& s = scene(layout_of(st), 64);
-  cpu::Workspace<float> ws;
+  SparseRun run;
   int64_t out_sites = 0;
   for (auto _ : st) {
-    auto out = run_sparse(backbone(), s.sparse, ws);
+    const auto& out = run_sparse(backbone(), s.sparse, run);
     out_sites = out.num_sites();
     benchmark::DoNotOptimize(out.features.data());
   }
@@ -231,8 +240,9 @@ void BM_BackboneDense(benchmark::State& st) {
 // The 1x1 head on the backbone's output: at the concat's active sites, or on the dense map.
 void BM_HeadSparse(benchmark::State& st) {
   const auto& s = scene(layout_of(st), 64);
+  SparseRun run;
   cpu::Workspace<float> ws;
-  const auto features = run_sparse(backbone(), s.sparse, ws);
+  const auto& features = run_sparse(backbone(), s.sparse, run);
   const SiteIndex index(features);
   const auto& h = backbone().head;
   SparseTensor<float> out;

@@ -4,19 +4,22 @@
 
 #include <algorithm>
 #include <cstdint>
-#include <limits>
 #include <vector>
 
+#include "scatterconv/site_index.hpp"
 #include "scatterconv/sparse_tensor.hpp"
 
 namespace scatterconv {
 
+// out is overwritten, its buffers reused. The union is found as the operators find their output
+// sites: mark every input site in a SiteIndex and take the prefix sum.
 template <class T>
-SparseTensor<T> sparse_concat(const std::vector<const SparseTensor<T>*>& inputs) {
+void sparse_concat_into(const std::vector<const SparseTensor<T>*>& inputs, SparseTensor<T>& out) {
   constexpr const char* op = "sparse_concat";
   if (inputs.empty()) detail::fail(op, "inputs is empty");
   for (size_t i = 0; i < inputs.size(); ++i) {
     if (!inputs[i]) detail::fail(op, "inputs[", i, "] is null");
+    if (inputs[i] == &out) detail::fail(op, "inputs[", i, "] is the output tensor");
     const auto name = detail::concat("inputs[", i, "]");
     detail::check_sparse_tensor(op, name.c_str(), *inputs[i]);
     const auto& a = *inputs[0];
@@ -25,42 +28,33 @@ SparseTensor<T> sparse_concat(const std::vector<const SparseTensor<T>*>& inputs)
       detail::fail(op, name, " grid ", b.batch, " x ", b.height, " x ", b.width,
                    " differs from inputs[0] grid ", a.batch, " x ", a.height, " x ", a.width);
   }
-  SparseTensor<T> out;
   out.batch = inputs[0]->batch;
   out.height = inputs[0]->height;
   out.width = inputs[0]->width;
   out.channels = 0;
-  std::vector<int> offset;
+  for (const auto* t : inputs) out.channels += t->channels;
+  SiteIndex index;
+  index.reset(out.batch, out.height, out.width);
+  for (const auto* t : inputs)
+    for (int64_t r = 0; r < t->num_sites(); ++r)
+      index.mark(t->coords[3 * r], t->coords[3 * r + 1], t->coords[3 * r + 2]);
+  index.finish_marking(out.coords);
+  out.features.assign(size_t(index.num_sites()) * size_t(out.channels), T(0));
+  int offset = 0;
   for (const auto* t : inputs) {
-    offset.push_back(out.channels);
-    out.channels += t->channels;
-  }
-  // k-way merge of the raster-ordered site lists.
-  const auto key = [&](const SparseTensor<T>& t, int64_t r) {
-    return r < t.num_sites() ? raster_key(t.coords[3 * r], t.coords[3 * r + 1],
-                                          t.coords[3 * r + 2], out.height, out.width)
-                             : std::numeric_limits<int64_t>::max();
-  };
-  std::vector<int64_t> cursor(inputs.size(), 0);
-  for (;;) {
-    int64_t next = std::numeric_limits<int64_t>::max();
-    for (size_t i = 0; i < inputs.size(); ++i) next = std::min(next, key(*inputs[i], cursor[i]));
-    if (next == std::numeric_limits<int64_t>::max()) break;
-    const size_t row = out.features.size();
-    out.features.resize(row + size_t(out.channels), T(0));
-    bool placed = false;
-    for (size_t i = 0; i < inputs.size(); ++i) {
-      const auto& t = *inputs[i];
-      if (key(t, cursor[i]) != next) continue;
-      if (!placed)
-        out.coords.insert(out.coords.end(), t.coords.begin() + 3 * cursor[i],
-                          t.coords.begin() + 3 * cursor[i] + 3);
-      placed = true;
-      std::copy_n(t.features.data() + cursor[i] * t.channels, t.channels,
-                  out.features.data() + row + size_t(offset[i]));
-      ++cursor[i];
+    for (int64_t r = 0; r < t->num_sites(); ++r) {
+      const int64_t row = index(t->coords[3 * r], t->coords[3 * r + 1], t->coords[3 * r + 2]);
+      std::copy_n(t->features.data() + r * t->channels, t->channels,
+                  out.features.data() + row * out.channels + offset);
     }
+    offset += t->channels;
   }
+}
+
+template <class T>
+SparseTensor<T> sparse_concat(const std::vector<const SparseTensor<T>*>& inputs) {
+  SparseTensor<T> out;
+  sparse_concat_into(inputs, out);
   return out;
 }
 
