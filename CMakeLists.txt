@@ -47,6 +47,7 @@ install(DIRECTORY include/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
 install(TARGETS scatterconv EXPORT scatterconvTargets)
 
 # --- the CUDA backend: scatterconv::cuda, when a CUDA compiler is found ---------------------
+set(SCATTERCONV_WITH_CUDA OFF)
 if(SCATTERCONV_ENABLE_CUDA)
   include(CheckLanguage)
   check_language(CUDA)

@@ -1,1 +1,771 @@
-int main(){}
+// bench_conv_cuda: the CUDA backend against dense GPU convolution (im2col + cuBLAS, cuDNN) on the
+// paper's setting (504 x 504 grid, 5,124 active sites, 3x3, 16-256 channels) and the whole
+// backbone + head of DESIGN.md, fp32 and fp16, eager and replayed from a CUDA graph.
+//
+// Timing: CUDA events around each run, 10 warm-up runs, median of 200 runs (each Google
+// Benchmark entry runs its case once and reports that median as its manual time). Floors:
+// FLOPs over the GEMM rate measured here (cuBLAS, 8192^3) and bytes over the device-to-device
+// copy bandwidth measured here (bytes read + written); x_floor = measured / (floor + one
+// launch), the launch measured as the median of an empty kernel. A markdown table is printed
+// last. Inputs stay in L2 between runs, as they do between the layers of a network.
+#include <benchmark/benchmark.h>
+#include <cublas_v2.h>
+#include <cuda_fp16.h>
+#include <cuda_runtime.h>
+#if defined(SCATTERCONV_BENCH_CUDNN)
+#include <cudnn.h>
+#endif
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <functional>
+#include <map>
+#include <random>
+#include <set>
+#include <string>
+#include <vector>
+
+#include <scatterconv/cuda/scatterconv_cuda.cuh>
+#include <scatterconv/site_index.hpp>
+#include <scatterconv/sparse_tensor.hpp>
+
+#include "../examples/common/synthetic_sites.hpp"
+
+namespace sc = scatterconv;
+namespace scu = scatterconv::cuda;
+using sc::Conv2dParams;
+
+namespace {
+
+constexpr int kWarmup = 10, kRuns = 200;
+
+#if defined(SCATTERCONV_BENCH_CUDNN)
+#define CUDNN_CHECK(expr)                                                                   \
+  do {                                                                                      \
+    cudnnStatus_t s_ = (expr);                                                              \
+    if (s_ != CUDNN_STATUS_SUCCESS)                                                         \
+      throw std::runtime_error(std::string(#expr) + ": " + cudnnGetErrorString(s_) + " at " + \
+                               __FILE__ + ":" + std::to_string(__LINE__));                  \
+  } while (0)
+#endif
+
+// ---- timing ---------------------------------------------------------------------------------
+cudaStream_t g_stream;
+
+double median_us(const std::function<void()>& fn, int warmup = kWarmup, int runs = kRuns) {
+  for (int i = 0; i < warmup; ++i) fn();
+  SCATTERCONV_CUDA_CHECK(cudaStreamSynchronize(g_stream));
+  std::vector<cudaEvent_t> ev(size_t(runs) + 1);
+  for (auto& e : ev) SCATTERCONV_CUDA_CHECK(cudaEventCreate(&e));
+  SCATTERCONV_CUDA_CHECK(cudaEventRecord(ev[0], g_stream));
+  for (int i = 0; i < runs; ++i) {
+    fn();
+    SCATTERCONV_CUDA_CHECK(cudaEventRecord(ev[size_t(i) + 1], g_stream));
+  }
+  SCATTERCONV_CUDA_CHECK(cudaStreamSynchronize(g_stream));
+  std::vector<double> t(static_cast<size_t>(runs));
+  for (int i = 0; i < runs; ++i) {
+    float ms = 0;
+    SCATTERCONV_CUDA_CHECK(cudaEventElapsedTime(&ms, ev[size_t(i)], ev[size_t(i) + 1]));
+    t[size_t(i)] = 1e3 * ms;
+  }
+  for (auto& e : ev) cudaEventDestroy(e);
+  std::nth_element(t.begin(), t.begin() + runs / 2, t.end());
+  return t[size_t(runs) / 2];
+}
+
+struct Ceilings {
+  double fp32_flops = 0, fp16_flops = 0, copy_bytes = 0, launch_us = 0;
+} g_ceil;
+
+__global__ void empty_kernel() {}
+
+void measure_ceilings() {
+  cublasHandle_t h;
+  SCATTERCONV_CUBLAS_CHECK(cublasCreate(&h));
+  SCATTERCONV_CUBLAS_CHECK(cublasSetStream(h, g_stream));
+  const int n = 8192;
+  scu::DeviceBuffer<float> a(size_t(n) * n), b(size_t(n) * n), c(size_t(n) * n);
+  std::vector<float> host(size_t(n) * n);
+  std::mt19937 g(1);
+  std::uniform_real_distribution<float> u(-1, 1);
+  for (auto& v : host) v = u(g);
+  SCATTERCONV_CUDA_CHECK(cudaMemcpy(a.data(), host.data(), host.size() * 4, cudaMemcpyHostToDevice));
+  SCATTERCONV_CUDA_CHECK(cudaMemcpy(b.data(), host.data(), host.size() * 4, cudaMemcpyHostToDevice));
+  const float one = 1, zero = 0;
+  const double flops = 2.0 * n * n * double(n);
+  double us = median_us([&] {
+    SCATTERCONV_CUBLAS_CHECK(cublasGemmEx(h, CUBLAS_OP_N, CUBLAS_OP_N, n, n, n, &one, a.data(),
+                                          CUDA_R_32F, n, b.data(), CUDA_R_32F, n, &zero, c.data(),
+                                          CUDA_R_32F, n, CUBLAS_COMPUTE_32F, CUBLAS_GEMM_DEFAULT));
+  }, 2, 5);
+  g_ceil.fp32_flops = flops / (us * 1e-6);
+  // fp16 operands (random values, converted), fp32 accumulation, fp16 result.
+  std::vector<__half> hh(host.size());
+  for (size_t i = 0; i < host.size(); ++i) hh[i] = __float2half(host[i]);
+  auto* ah = reinterpret_cast<__half*>(a.data());
+  auto* bh = reinterpret_cast<__half*>(b.data());
+  SCATTERCONV_CUDA_CHECK(cudaMemcpy(ah, hh.data(), hh.size() * 2, cudaMemcpyHostToDevice));
+  SCATTERCONV_CUDA_CHECK(cudaMemcpy(bh, hh.data(), hh.size() * 2, cudaMemcpyHostToDevice));
+  us = median_us([&] {
+    SCATTERCONV_CUBLAS_CHECK(cublasGemmEx(h, CUBLAS_OP_N, CUBLAS_OP_N, n, n, n, &one, ah,
+                                          CUDA_R_16F, n, bh, CUDA_R_16F, n, &zero, c.data(),
+                                          CUDA_R_16F, n, CUBLAS_COMPUTE_32F, CUBLAS_GEMM_DEFAULT));
+  }, 3, 10);
+  g_ceil.fp16_flops = flops / (us * 1e-6);
+  const size_t bytes = size_t(1) << 30;
+  scu::DeviceBuffer<unsigned char> src(bytes), dst(bytes);
+  SCATTERCONV_CUDA_CHECK(cudaMemset(src.data(), 1, bytes));
+  us = median_us([&] {
+    SCATTERCONV_CUDA_CHECK(cudaMemcpyAsync(dst.data(), src.data(), bytes, cudaMemcpyDeviceToDevice, g_stream));
+  }, 3, 20);
+  g_ceil.copy_bytes = 2.0 * double(bytes) / (us * 1e-6);
+  g_ceil.launch_us = median_us([&] { empty_kernel<<<1, 32, 0, g_stream>>>(); });
+  cublasDestroy(h);
+}
+
+// ---- results --------------------------------------------------------------------------------
+struct Row {
+  std::string name;
+  double us, floor_us;
+};
+std::vector<Row> g_rows;
+
+void report(benchmark::State& state, const std::string& name, double us, double flops,
+            double bytes, bool half) {
+  const double floor_us =
+      std::max(flops / (half ? g_ceil.fp16_flops : g_ceil.fp32_flops), bytes / g_ceil.copy_bytes) * 1e6;
+  state.SetIterationTime(us * 1e-6);
+  state.counters["median_us"] = us;
+  state.counters["floor_us"] = floor_us;
+  state.counters["x_floor"] = us / (floor_us + g_ceil.launch_us);
+  g_rows.push_back({name, us, floor_us});
+}
+
+// ---- the scene: 5,124 pillars of 504 x 504 --------------------------------------------------
+// The CPU benchmark's sites (examples/common/synthetic_sites.hpp, seed 7): LiDAR-like (the cells
+// hit by a forward-looking sensor's rays: dense near the sensor, scattered far, lines on a wall
+// and poles), or uniform at random (the worst case for the dilation of the active set).
+sc::SparseTensor<float> scene(int channels, bool uniform) {
+  return sc::examples::synthetic_sites(504, 504, 5124, channels,
+                                       uniform ? sc::examples::SiteLayout::uniform
+                                               : sc::examples::SiteLayout::lidar,
+                                       7);
+}
+
+template <class T>
+std::vector<T> convert_vec(const std::vector<float>& v) {
+  std::vector<T> o(v.size());
+  for (size_t i = 0; i < v.size(); ++i) o[i] = scu::detail::Num<T>::from_float(v[i]);
+  return o;
+}
+template <class T>
+sc::SparseTensor<T> convert_tensor(const sc::SparseTensor<float>& t) {
+  sc::SparseTensor<T> o;
+  o.batch = t.batch;
+  o.height = t.height;
+  o.width = t.width;
+  o.channels = t.channels;
+  o.coords = t.coords;
+  o.features = convert_vec<T>(t.features);
+  return o;
+}
+std::vector<float> random_weights(size_t n, float scale, unsigned seed) {
+  std::mt19937 g(seed);
+  std::uniform_real_distribution<float> u(-scale, scale);
+  std::vector<float> v(n);
+  for (auto& x : v) x = u(g);
+  return v;
+}
+template <class T>
+struct DevVec {
+  scu::DeviceBuffer<T> b;
+  explicit DevVec(const std::vector<float>& v) {
+    b.reserve(v.size());
+    auto h = convert_vec<T>(v);
+    SCATTERCONV_CUDA_CHECK(cudaMemcpy(b.data(), h.data(), h.size() * sizeof(T), cudaMemcpyHostToDevice));
+  }
+  const T* get() const { return b.data(); }
+};
+
+// Active (input, output) pairs of a conv: the products that are not dropped.
+int64_t active_pairs(const std::vector<int32_t>& in_coords, const sc::SiteIndex& out_index,
+                     const sc::TapGeometry& g) {
+  int64_t n = 0;
+  for (size_t r = 0; r < in_coords.size() / 3; ++r)
+    for (int t = 0; t < g.taps(); ++t) {
+      int oy, ox;
+      if (g.target(in_coords[3 * r + 1], in_coords[3 * r + 2], t, oy, ox) &&
+          out_index(in_coords[3 * r], oy, ox) >= 0)
+        ++n;
+    }
+  return n;
+}
+
+template <class T>
+const char* type_name() {
+  return std::is_same<T, float>::value ? "fp32" : "fp16";
+}
+
+// ---- per-operator cases: the paper's setting ------------------------------------------------
+template <class T>
+void bench_op(benchmark::State& state, std::string op, int channels, scu::Algo algo, bool pipeline) {
+  const bool half = std::is_same<T, __half>::value;
+  scu::Context ctx(g_stream);
+  ctx.algo = algo;
+  ctx.tiled_pipeline = pipeline;
+  ctx.site_count = scu::SiteCount::device;
+  const auto host = scene(channels, false);
+  auto in = scu::to_device(ctx, convert_tensor<T>(host));
+  Conv2dParams p;
+  p.padding = {1, 1};
+  const DevVec<T> w(random_weights(size_t(9) * channels * channels, 0.05f, 3)),
+      b(random_weights(size_t(channels), 0.1f, 4));
+  scu::DeviceSparseTensor<T> out;
+  scu::DeviceSiteIndex index, out_index;
+  scu::build_site_index(ctx, in, index);
+  scu::ConvOptions o;
+  o.relu = true;
+  o.input_index = &index;
+  o.output_index = &out_index;
+  std::function<void()> run;
+  if (op == "submanifold")
+    run = [&] { scu::submanifold_conv2d_into(ctx, in, index, w.get(), b.get(), channels, p, out, o); };
+  else
+    run = [&] { scu::sparse_conv2d_into(ctx, in, w.get(), b.get(), channels, p, out, o); };
+  run();
+  const auto h = scu::to_host(ctx, out);
+  sc::SiteIndex hin(host), hout;
+  hout.assign(1, h.height, h.width, h.coords);
+  const auto g = sc::TapGeometry::make(p, 504, 504, sc::ConvDirection::forward);
+  const int64_t pairs = active_pairs(host.coords, hout, g);
+  const double flops = 2.0 * double(pairs) * channels * channels;
+  const double bytes = double(sizeof(T)) * (host.num_sites() + h.num_sites()) * channels +
+                       double(sizeof(T)) * 9 * channels * channels;
+  const double us = median_us(run);
+  state.counters["out_sites"] = double(h.num_sites());
+  state.counters["pairs"] = double(pairs);
+  report(state,
+         op + " " + std::to_string(channels) + "ch " + type_name<T>() + " " +
+             (algo == scu::Algo::tiled ? (pipeline ? "tiled" : "tiled-1stage") : "gemm_scatter"),
+         us, flops, bytes, half);
+}
+
+template <class T>
+void bench_im2col(benchmark::State& state, int channels) {
+  const bool half = std::is_same<T, __half>::value;
+  scu::Context ctx(g_stream);
+  const auto host = scene(channels, false);
+  sc::DenseTensor<T> dense(1, 504, 504, channels);
+  for (int64_t r = 0; r < host.num_sites(); ++r)
+    for (int c = 0; c < channels; ++c)
+      dense.at(0, host.coords[3 * r + 1], host.coords[3 * r + 2])[c] =
+          scu::detail::Num<T>::from_float(host.features[size_t(r) * channels + c]);
+  scu::DeviceDenseTensor<T> in, out;
+  scu::to_device(ctx, dense, in);
+  Conv2dParams p;
+  p.padding = {1, 1};
+  const DevVec<T> w(random_weights(size_t(9) * channels * channels, 0.05f, 3)),
+      b(random_weights(size_t(channels), 0.1f, 4));
+  auto run = [&] { scu::dense_conv2d_im2col_into(ctx, in, w.get(), b.get(), channels, p, true, out); };
+  const double us = median_us(run, 3, 100);
+  const double px = 504.0 * 504.0;
+  report(state, std::string("im2col+cuBLAS ") + std::to_string(channels) + "ch " + type_name<T>(), us,
+         2.0 * px * 9 * channels * channels, sizeof(T) * 2.0 * px * channels, half);
+}
+
+#if defined(SCATTERCONV_BENCH_CUDNN)
+cudnnHandle_t g_cudnn;
+
+// One cuDNN convolution (NHWC, KRSC filters, fp32 compute; FMA math for fp32 so that no TF32
+// is used, tensor-op math for fp16), forward or transposed (backward data), best algorithm.
+template <class T>
+struct CudnnConv {
+  cudnnTensorDescriptor_t x, y;
+  cudnnFilterDescriptor_t w;
+  cudnnConvolutionDescriptor_t conv;
+  bool transposed = false;
+  cudnnConvolutionFwdAlgo_t fwd;
+  cudnnConvolutionBwdDataAlgo_t bwd;
+  size_t ws_bytes = 0;
+  int out_h = 0, out_w = 0;
+  scu::DeviceBuffer<unsigned char> ws;
+
+  CudnnConv(int h, int wd, int cin, int cout, const Conv2dParams& p, bool transpose) : transposed(transpose) {
+    const cudnnDataType_t dt = std::is_same<T, float>::value ? CUDNN_DATA_FLOAT : CUDNN_DATA_HALF;
+    CUDNN_CHECK(cudnnCreateTensorDescriptor(&x));
+    CUDNN_CHECK(cudnnCreateTensorDescriptor(&y));
+    CUDNN_CHECK(cudnnCreateFilterDescriptor(&w));
+    CUDNN_CHECK(cudnnCreateConvolutionDescriptor(&conv));
+    CUDNN_CHECK(cudnnSetConvolution2dDescriptor(conv, p.padding[0], p.padding[1], p.stride[0], p.stride[1],
+                                                p.dilation[0], p.dilation[1], CUDNN_CROSS_CORRELATION,
+                                                CUDNN_DATA_FLOAT));
+    CUDNN_CHECK(cudnnSetConvolutionMathType(conv, std::is_same<T, float>::value ? CUDNN_FMA_MATH
+                                                                                  : CUDNN_TENSOR_OP_MATH));
+    CUDNN_CHECK(cudnnSetTensor4dDescriptor(x, CUDNN_TENSOR_NHWC, dt, 1, cin, h, wd));
+    if (!transposed) {
+      CUDNN_CHECK(cudnnSetFilter4dDescriptor(w, dt, CUDNN_TENSOR_NHWC, cout, cin, p.kernel[0], p.kernel[1]));
+      int n, c;
+      CUDNN_CHECK(cudnnGetConvolution2dForwardOutputDim(conv, x, w, &n, &c, &out_h, &out_w));
+      CUDNN_CHECK(cudnnSetTensor4dDescriptor(y, CUDNN_TENSOR_NHWC, dt, 1, cout, out_h, out_w));
+      cudnnConvolutionFwdAlgoPerf_t perf[8];
+      int found = 0;
+      CUDNN_CHECK(cudnnFindConvolutionForwardAlgorithm(g_cudnn, x, w, conv, y, 8, &found, perf));
+      int i = 0;
+      while (i < found && perf[i].status != CUDNN_STATUS_SUCCESS) ++i;
+      if (i == found) throw std::runtime_error("no cuDNN forward algorithm");
+      fwd = perf[i].algo;
+      ws_bytes = perf[i].memory;
+    } else {
+      // ConvTranspose2d(cin -> cout) is the data gradient of a Conv2d(cout -> cin) whose filter
+      // is K = cin, C = cout.
+      out_h = int(sc::conv_transpose_output_extent(h, p.kernel[0], p.stride[0], p.padding[0], p.dilation[0]));
+      out_w = int(sc::conv_transpose_output_extent(wd, p.kernel[1], p.stride[1], p.padding[1], p.dilation[1]));
+      CUDNN_CHECK(cudnnSetFilter4dDescriptor(w, dt, CUDNN_TENSOR_NHWC, cin, cout, p.kernel[0], p.kernel[1]));
+      CUDNN_CHECK(cudnnSetTensor4dDescriptor(y, CUDNN_TENSOR_NHWC, dt, 1, cout, out_h, out_w));
+      cudnnConvolutionBwdDataAlgoPerf_t perf[8];
+      int found = 0;
+      CUDNN_CHECK(cudnnFindConvolutionBackwardDataAlgorithm(g_cudnn, w, x, conv, y, 8, &found, perf));
+      int i = 0;
+      while (i < found && perf[i].status != CUDNN_STATUS_SUCCESS) ++i;
+      if (i == found) throw std::runtime_error("no cuDNN backward-data algorithm");
+      bwd = perf[i].algo;
+      ws_bytes = perf[i].memory;
+    }
+    ws.reserve(std::max<size_t>(ws_bytes, 1));
+  }
+  void run(const T* in, const T* filt, T* out) {
+    const float one = 1, zero = 0;
+    if (!transposed)
+      CUDNN_CHECK(cudnnConvolutionForward(g_cudnn, &one, x, in, w, filt, conv, fwd, ws.data(), ws_bytes, &zero, y, out));
+    else
+      CUDNN_CHECK(cudnnConvolutionBackwardData(g_cudnn, &one, w, filt, x, in, conv, bwd, ws.data(), ws_bytes, &zero, y, out));
+  }
+};
+
+// HWIO (R, S, C, K) -> cuDNN's NHWC filter KRSC.
+std::vector<float> hwio_to_krsc(const std::vector<float>& w, int kh, int kw, int cin, int cout) {
+  std::vector<float> o(w.size());
+  for (int m = 0; m < kh; ++m)
+    for (int n = 0; n < kw; ++n)
+      for (int c = 0; c < cin; ++c)
+        for (int k = 0; k < cout; ++k)
+          o[((size_t(k) * kh + m) * kw + n) * cin + c] = w[((size_t(m) * kw + n) * cin + c) * cout + k];
+  return o;
+}
+// HWIO (R, S, Ci, Co) of a transposed conv -> the filter (K = Ci, R, S, C = Co).
+std::vector<float> hwio_to_transposed_filter(const std::vector<float>& w, int kh, int kw, int cin, int cout) {
+  std::vector<float> o(w.size());
+  for (int m = 0; m < kh; ++m)
+    for (int n = 0; n < kw; ++n)
+      for (int c = 0; c < cin; ++c)
+        for (int k = 0; k < cout; ++k)
+          o[((size_t(c) * kh + m) * kw + n) * cout + k] = w[((size_t(m) * kw + n) * cin + c) * cout + k];
+  return o;
+}
+
+template <class T>
+__global__ void bias_relu_kernel(T* x, const T* bias, int64_t n, int c, bool relu) {
+  const int64_t e = int64_t(blockIdx.x) * blockDim.x + threadIdx.x;
+  if (e >= n) return;
+  float v = scu::detail::Num<T>::to_float(x[e]) + scu::detail::Num<T>::to_float(bias[e % c]);
+  if (relu) v = fmaxf(v, 0.f);
+  x[e] = scu::detail::Num<T>::from_float(v);
+}
+template <class T>
+void bias_relu(T* x, const T* bias, int64_t n, int c, bool relu) {
+  bias_relu_kernel<T><<<unsigned((n + 255) / 256), 256, 0, g_stream>>>(x, bias, n, c, relu);
+  SCATTERCONV_CUDA_CHECK_LAUNCH("bias_relu_kernel");
+}
+
+template <class T>
+void bench_cudnn(benchmark::State& state, int channels) {
+  const bool half = std::is_same<T, __half>::value;
+  Conv2dParams p;
+  p.padding = {1, 1};
+  CudnnConv<T> conv(504, 504, channels, channels, p, false);
+  const auto host = scene(channels, false);
+  std::vector<float> dense(size_t(504) * 504 * channels, 0.f);
+  for (int64_t r = 0; r < host.num_sites(); ++r)
+    std::copy_n(host.features.data() + r * channels, channels,
+                dense.data() + (size_t(host.coords[3 * r + 1]) * 504 + host.coords[3 * r + 2]) * channels);
+  const DevVec<T> in(dense), w(hwio_to_krsc(random_weights(size_t(9) * channels * channels, 0.05f, 3), 3, 3, channels, channels)),
+      b(random_weights(size_t(channels), 0.1f, 4));
+  scu::DeviceBuffer<T> out(dense.size());
+  auto run = [&] {
+    conv.run(in.get(), w.get(), out.data());
+    bias_relu(out.data(), b.get(), int64_t(dense.size()), channels, true);
+  };
+  const double us = median_us(run, 3, 100);
+  const double px = 504.0 * 504.0;
+  report(state, std::string("cuDNN ") + std::to_string(channels) + "ch " + type_name<T>(), us,
+         2.0 * px * 9 * channels * channels, sizeof(T) * 2.0 * px * channels, half);
+}
+#endif
+
+// ---- the backbone + head of DESIGN.md -------------------------------------------------------
+// Block i: a stride-2 3x3 sparse conv then submanifold 3x3 convs (4, 6, 6 convs; 64, 128, 256
+// channels), each with bias (folded BN) and ReLU; upsamples to stride 2 as transposed convs
+// (1x1 s1, 2x2 s2, 4x4 s4; 128 channels, bias, ReLU); sparse concat (384); head 1x1 conv to
+// 21 layers x 2 yaws x (1 score + 7 box + 2 direction) = 420 channels, bias, no ReLU.
+struct LayerSpec {
+  int kind;  // 0 sparse s2, 1 submanifold, 2 transposed
+  int cin, cout, k, s;
+};
+std::vector<LayerSpec> backbone_layers() {
+  std::vector<LayerSpec> L;
+  const int ch[3] = {64, 128, 256}, n[3] = {4, 6, 6};
+  int cin = 64;
+  for (int b = 0; b < 3; ++b) {
+    L.push_back({0, cin, ch[b], 3, 2});
+    for (int i = 1; i < n[b]; ++i) L.push_back({1, ch[b], ch[b], 3, 1});
+    cin = ch[b];
+  }
+  L.push_back({2, 64, 128, 1, 1});
+  L.push_back({2, 128, 128, 2, 2});
+  L.push_back({2, 256, 128, 4, 4});
+  L.push_back({1, 384, 420, 1, 1});  // head
+  return L;
+}
+Conv2dParams params_of(const LayerSpec& l) {
+  Conv2dParams p;
+  p.kernel = {l.k, l.k};
+  p.stride = {l.s, l.s};
+  p.padding = l.kind == 2 ? std::array<int, 2>{0, 0} : std::array<int, 2>{l.k / 2, l.k / 2};
+  return p;
+}
+
+template <class T>
+struct SparseBackbone {
+  std::vector<LayerSpec> L = backbone_layers();
+  std::vector<DevVec<T>> w, b;
+  scu::Context ctx{g_stream};
+  scu::DeviceSparseTensor<T> in, up[3], cat, head;
+  std::vector<scu::DeviceSparseTensor<T>> act;
+  scu::DeviceSiteIndex index[3], cat_index;
+  std::vector<double> layer_us;
+
+  explicit SparseBackbone(const sc::SparseTensor<float>& host) : act(L.size()) {
+    for (size_t i = 0; i < L.size(); ++i) {
+      const float scale = std::sqrt(2.f / float(L[i].k * L[i].k * L[i].cin));
+      w.emplace_back(random_weights(size_t(L[i].k) * L[i].k * L[i].cin * L[i].cout, scale, 100 + unsigned(i)));
+      b.emplace_back(random_weights(size_t(L[i].cout), 0.1f, 200 + unsigned(i)));
+    }
+    scu::to_device(ctx, convert_tensor<T>(host), in, true, 12000);  // 12,000 pillars at most
+    in.num_sites = -1;
+  }
+  // events: optional per-layer marks (eager profiling)
+  void run(std::vector<cudaEvent_t>* ev = nullptr) {
+    auto mark = [&](size_t k) {
+      if (ev) SCATTERCONV_CUDA_CHECK(cudaEventRecord((*ev)[k], g_stream));
+    };
+    mark(0);
+    const scu::DeviceSparseTensor<T>* x = &in;
+    size_t li = 0;
+    const scu::DeviceSparseTensor<T>* block_out[3];
+    for (int blk = 0; blk < 3; ++blk) {
+      scu::ConvOptions o;
+      o.relu = true;
+      o.input_index = blk > 0 ? &index[blk - 1] : nullptr;
+      o.output_index = &index[blk];
+      scu::sparse_conv2d_into(ctx, *x, w[li].get(), b[li].get(), L[li].cout, params_of(L[li]), act[li], o);
+      x = &act[li];
+      mark(++li);
+      while (L[li].kind == 1) {
+        scu::submanifold_conv2d_into(ctx, *x, index[blk], w[li].get(), b[li].get(), L[li].cout,
+                                     params_of(L[li]), act[li], o);
+        x = &act[li];
+        mark(++li);
+      }
+      block_out[blk] = x;
+    }
+    // li now indexes the first upsample
+    for (int u = 0; u < 3; ++u, ++li) {
+      scu::ConvOptions o;
+      o.relu = true;
+      o.input_index = &index[u];
+      scu::sparse_conv_transpose2d_into(ctx, *block_out[u], w[li].get(), b[li].get(), 128, params_of(L[li]), up[u], o);
+      mark(li + 1);
+    }
+    scu::sparse_concat_into<T>(ctx, {&up[0], &up[1], &up[2]}, cat, &cat_index);
+    mark(li + 1);
+    scu::ConvOptions o;
+    scu::submanifold_conv2d_into(ctx, cat, cat_index, w[li].get(), b[li].get(), 420, params_of(L[li]), head, o);
+    mark(li + 2);
+  }
+};
+
+template <class T>
+void bench_sparse_backbone(benchmark::State& state, bool uniform, bool graph) {
+  const bool half = std::is_same<T, __half>::value;
+  SparseBackbone<T> net(scene(64, uniform));
+  net.ctx.site_count = scu::SiteCount::device;
+  net.run();
+  SCATTERCONV_CUDA_CHECK(cudaStreamSynchronize(g_stream));
+  // FLOPs of the active pairs of every layer, from the sites the GPU produced.
+  double flops = 0, bytes = 0;
+  {
+    std::vector<sc::SparseTensor<T>> hosts;
+    const auto& L = net.L;
+    auto sites_of = [&](const scu::DeviceSparseTensor<T>& t) { return scu::to_host(net.ctx, t); };
+    auto host_in = sites_of(net.in);
+    std::vector<sc::SparseTensor<T>> h(L.size());
+    for (size_t i = 0; i + 4 < L.size(); ++i) h[i] = sites_of(net.act[i]);
+    sc::SparseTensor<T> hu[3] = {sites_of(net.up[0]), sites_of(net.up[1]), sites_of(net.up[2])};
+    auto hc = sites_of(net.cat);
+    auto pairs_of = [&](const sc::SparseTensor<T>& a, const sc::SparseTensor<T>& o, const LayerSpec& l) {
+      sc::SiteIndex oi;
+      oi.assign(o.batch, o.height, o.width, o.coords);
+      const auto g = sc::TapGeometry::make(params_of(l), o.height, o.width,
+                                           l.kind == 2 ? sc::ConvDirection::transposed : sc::ConvDirection::forward);
+      return active_pairs(a.coords, oi, g);
+    };
+    std::string counts;
+    const sc::SparseTensor<T>* prev = &host_in;
+    size_t li = 0;
+    const sc::SparseTensor<T>* block_out[3];
+    for (int blk = 0; blk < 3; ++blk) {
+      do {
+        const int64_t pr = pairs_of(*prev, h[li], L[li]);
+        flops += 2.0 * double(pr) * L[li].cin * L[li].cout;
+        bytes += sizeof(T) * (double(prev->num_sites()) * L[li].cin + double(h[li].num_sites()) * L[li].cout);
+        if (L[li].kind == 0) counts += " b" + std::to_string(blk + 1) + "=" + std::to_string(h[li].num_sites());
+        prev = &h[li];
+        ++li;
+      } while (L[li].kind == 1);
+      block_out[blk] = prev;
+    }
+    for (int u = 0; u < 3; ++u, ++li) {
+      flops += 2.0 * double(pairs_of(*block_out[u], hu[u], L[li])) * L[li].cin * L[li].cout;
+      bytes += sizeof(T) * (double(block_out[u]->num_sites()) * L[li].cin + double(hu[u].num_sites()) * 128);
+    }
+    flops += 2.0 * double(hc.num_sites()) * 384 * 420;
+    bytes += sizeof(T) * double(hc.num_sites()) * (384 * 2 + 420);
+    counts += " concat=" + std::to_string(hc.num_sites());
+    state.SetLabel(counts);
+    std::printf("sparse backbone %s %s: sites in=%lld%s, %.2f GFLOP active\n", type_name<T>(),
+                uniform ? "uniform" : "lidar", (long long)host_in.num_sites(), counts.c_str(), flops * 1e-9);
+  }
+  double us;
+  if (!graph) {
+    us = median_us([&] { net.run(); }, kWarmup, 100);
+  } else {
+    cudaGraph_t g;
+    cudaGraphExec_t exec;
+    SCATTERCONV_CUDA_CHECK(cudaStreamBeginCapture(g_stream, cudaStreamCaptureModeGlobal));
+    net.run();
+    SCATTERCONV_CUDA_CHECK(cudaStreamEndCapture(g_stream, &g));
+    SCATTERCONV_CUDA_CHECK(cudaGraphInstantiateWithFlags(&exec, g, 0));
+    // The replay must reproduce the eager result (the tiled path is deterministic).
+    const auto eager = scu::to_host(net.ctx, net.head);
+    SCATTERCONV_CUDA_CHECK(cudaMemsetAsync(net.head.features.data(), 0xFF,
+                                           sizeof(T) * net.head.features.capacity(), g_stream));
+    SCATTERCONV_CUDA_CHECK(cudaGraphLaunch(exec, g_stream));
+    const auto replay = scu::to_host(net.ctx, net.head);
+    const bool same = eager.coords == replay.coords &&
+                      std::equal(eager.features.begin(), eager.features.end(), replay.features.begin(),
+                                 [](T a, T b) { return scu::detail::Num<T>::to_float(a) == scu::detail::Num<T>::to_float(b); });
+    if (!same) state.SkipWithError("graph replay differs from the eager run");
+    size_t nodes = 0;
+    cudaGraphGetNodes(g, nullptr, &nodes);
+    state.counters["graph_nodes"] = double(nodes);
+    us = median_us([&] { SCATTERCONV_CUDA_CHECK(cudaGraphLaunch(exec, g_stream)); });
+    cudaGraphExecDestroy(exec);
+    cudaGraphDestroy(g);
+  }
+  // Per-layer eager profile (once, for the notes).
+  if (!graph && !uniform) {
+    const size_t marks = net.L.size() + 2;
+    std::vector<cudaEvent_t> ev(marks);
+    for (auto& e : ev) cudaEventCreate(&e);
+    std::vector<std::vector<float>> t(marks - 1);
+    for (int rep = 0; rep < 30; ++rep) {
+      net.run(&ev);
+      cudaStreamSynchronize(g_stream);
+      for (size_t k = 0; k + 1 < marks; ++k) {
+        float ms = 0;
+        cudaEventElapsedTime(&ms, ev[k], ev[k + 1]);
+        t[k].push_back(ms * 1e3f);
+      }
+    }
+    std::printf("  per-layer eager us (%s):", type_name<T>());
+    for (auto& v : t) {
+      std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+      std::printf(" %.1f", v[v.size() / 2]);
+    }
+    std::printf("\n");
+    for (auto& e : ev) cudaEventDestroy(e);
+  }
+  report(state,
+         std::string("backbone sparse ") + type_name<T>() + (uniform ? " uniform" : " lidar") +
+             (graph ? " graph" : " eager"),
+         us, flops, bytes, half);
+}
+
+#if defined(SCATTERCONV_BENCH_CUDNN)
+template <class T>
+__global__ void concat3_kernel(const T* a, const T* b, const T* c, int64_t pixels, int ca, T* out) {
+  const int64_t e = int64_t(blockIdx.x) * blockDim.x + threadIdx.x;
+  if (e >= pixels * 3 * ca) return;
+  const int64_t p = e / (3 * ca);
+  const int k = int(e % (3 * ca)), part = k / ca, ch = k % ca;
+  const T* src = part == 0 ? a : part == 1 ? b : c;
+  out[e] = src[p * ca + ch];
+}
+
+template <class T>
+void bench_dense_backbone(benchmark::State& state, bool graph) {
+  const bool half = std::is_same<T, __half>::value;
+  const auto L = backbone_layers();
+  const auto host = scene(64, false);
+  std::vector<float> dense(size_t(504) * 504 * 64, 0.f);
+  for (int64_t r = 0; r < host.num_sites(); ++r)
+    std::copy_n(host.features.data() + r * 64, 64,
+                dense.data() + (size_t(host.coords[3 * r + 1]) * 504 + host.coords[3 * r + 2]) * 64);
+  const DevVec<T> in(dense);
+  std::vector<std::unique_ptr<CudnnConv<T>>> convs;
+  std::vector<DevVec<T>> w, b;
+  std::vector<scu::DeviceBuffer<T>> out(L.size());
+  int h = 504;
+  int hs[3];
+  double flops = 0;
+  size_t li = 0;
+  for (int blk = 0; blk < 3; ++blk) {
+    do {
+      const auto& l = L[li];
+      convs.emplace_back(new CudnnConv<T>(h, h, l.cin, l.cout, params_of(l), false));
+      h = convs.back()->out_h;
+      flops += 2.0 * h * h * 9.0 * l.cin * l.cout;
+      ++li;
+    } while (L[li].kind == 1);
+    hs[blk] = h;
+  }
+  for (int u = 0; u < 3; ++u, ++li) {
+    const auto& l = L[li];
+    convs.emplace_back(new CudnnConv<T>(hs[u], hs[u], l.cin, l.cout, params_of(l), true));
+    flops += 2.0 * hs[u] * hs[u] * l.k * l.k * double(l.cin) * l.cout;
+  }
+  convs.emplace_back(new CudnnConv<T>(252, 252, 384, 420, params_of(L[li]), false));
+  flops += 2.0 * 252 * 252 * 384.0 * 420;
+  for (size_t i = 0; i < L.size(); ++i) {
+    const auto& l = L[i];
+    const float scale = std::sqrt(2.f / float(l.k * l.k * l.cin));
+    auto wt = random_weights(size_t(l.k) * l.k * l.cin * l.cout, scale, 100 + unsigned(i));
+    w.emplace_back(l.kind == 2 ? hwio_to_transposed_filter(wt, l.k, l.k, l.cin, l.cout)
+                               : hwio_to_krsc(wt, l.k, l.k, l.cin, l.cout));
+    b.emplace_back(random_weights(size_t(l.cout), 0.1f, 200 + unsigned(i)));
+    out[i].reserve(size_t(convs[i]->out_h) * convs[i]->out_w * l.cout);
+  }
+  scu::DeviceBuffer<T> cat(size_t(252) * 252 * 384);
+  auto run = [&] {
+    const T* x = in.get();
+    size_t i = 0;
+    const T* bo[3];
+    for (int blk = 0; blk < 3; ++blk) {
+      do {
+        convs[i]->run(x, w[i].get(), out[i].data());
+        bias_relu(out[i].data(), b[i].get(), int64_t(convs[i]->out_h) * convs[i]->out_w * L[i].cout, L[i].cout, true);
+        x = out[i].data();
+        ++i;
+      } while (L[i].kind == 1);
+      bo[blk] = x;
+    }
+    for (int u = 0; u < 3; ++u, ++i) {
+      convs[i]->run(bo[u], w[i].get(), out[i].data());
+      bias_relu(out[i].data(), b[i].get(), int64_t(252) * 252 * 128, 128, true);
+    }
+    concat3_kernel<T><<<unsigned((252 * 252 * 384 + 255) / 256), 256, 0, g_stream>>>(
+        out[i - 3].data(), out[i - 2].data(), out[i - 1].data(), 252 * 252, 128, cat.data());
+    convs[i]->run(cat.data(), w[i].get(), out[i].data());
+    bias_relu(out[i].data(), b[i].get(), int64_t(252) * 252 * 420, 420, false);
+  };
+  double us;
+  if (!graph) {
+    us = median_us(run, 3, 100);
+  } else {
+    cudaGraph_t g;
+    cudaGraphExec_t exec;
+    SCATTERCONV_CUDA_CHECK(cudaStreamBeginCapture(g_stream, cudaStreamCaptureModeGlobal));
+    run();
+    SCATTERCONV_CUDA_CHECK(cudaStreamEndCapture(g_stream, &g));
+    SCATTERCONV_CUDA_CHECK(cudaGraphInstantiateWithFlags(&exec, g, 0));
+    us = median_us([&] { SCATTERCONV_CUDA_CHECK(cudaGraphLaunch(exec, g_stream)); }, 3, 100);
+    cudaGraphExecDestroy(exec);
+    cudaGraphDestroy(g);
+  }
+  report(state, std::string("backbone cuDNN dense ") + type_name<T>() + (graph ? " graph" : " eager"), us,
+         flops, 0, half);
+}
+#endif
+
+void register_all() {
+  auto reg = [](const std::string& name, std::function<void(benchmark::State&)> fn) {
+    benchmark::RegisterBenchmark(name.c_str(), [fn](benchmark::State& s) {
+      for (auto _ : s) fn(s);
+    })->UseManualTime()->Iterations(1)->Unit(benchmark::kMicrosecond);
+  };
+  for (int c : {16, 32, 64, 128, 256}) {
+    const std::string cs = std::to_string(c);
+    for (int v = 0; v < 3; ++v) {
+      const auto algo = v == 2 ? scu::Algo::gemm_scatter : scu::Algo::tiled;
+      const bool pipe = v == 0;
+      const std::string an = v == 0 ? "tiled" : v == 1 ? "tiled-1stage" : "gemm_scatter";
+      reg("submanifold/fp32/" + an + "/" + cs, [=](benchmark::State& s) { bench_op<float>(s, "submanifold", c, algo, pipe); });
+      reg("submanifold/fp16/" + an + "/" + cs, [=](benchmark::State& s) { bench_op<__half>(s, "submanifold", c, algo, pipe); });
+      reg("sparse/fp32/" + an + "/" + cs, [=](benchmark::State& s) { bench_op<float>(s, "sparse", c, algo, pipe); });
+      reg("sparse/fp16/" + an + "/" + cs, [=](benchmark::State& s) { bench_op<__half>(s, "sparse", c, algo, pipe); });
+    }
+    reg("im2col/fp32/" + cs, [=](benchmark::State& s) { bench_im2col<float>(s, c); });
+    reg("im2col/fp16/" + cs, [=](benchmark::State& s) { bench_im2col<__half>(s, c); });
+#if defined(SCATTERCONV_BENCH_CUDNN)
+    reg("cudnn/fp32/" + cs, [=](benchmark::State& s) { bench_cudnn<float>(s, c); });
+    reg("cudnn/fp16/" + cs, [=](benchmark::State& s) { bench_cudnn<__half>(s, c); });
+#endif
+  }
+  for (bool uniform : {false, true})
+    for (bool graph : {false, true}) {
+      const std::string sfx = std::string(uniform ? "uniform" : "lidar") + (graph ? "/graph" : "/eager");
+      reg("backbone/sparse/fp32/" + sfx, [=](benchmark::State& s) { bench_sparse_backbone<float>(s, uniform, graph); });
+      reg("backbone/sparse/fp16/" + sfx, [=](benchmark::State& s) { bench_sparse_backbone<__half>(s, uniform, graph); });
+    }
+#if defined(SCATTERCONV_BENCH_CUDNN)
+  for (bool graph : {false, true}) {
+    const std::string sfx = graph ? "graph" : "eager";
+    reg("backbone/cudnn/fp32/" + sfx, [=](benchmark::State& s) { bench_dense_backbone<float>(s, graph); });
+    reg("backbone/cudnn/fp16/" + sfx, [=](benchmark::State& s) { bench_dense_backbone<__half>(s, graph); });
+  }
+#endif
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  int devices = 0;
+  if (cudaGetDeviceCount(&devices) != cudaSuccess || devices == 0) {
+    std::printf("SKIPPED: no CUDA device\n");
+    return 77;
+  }
+  cudaDeviceProp prop;
+  SCATTERCONV_CUDA_CHECK(cudaGetDeviceProperties(&prop, 0));
+  SCATTERCONV_CUDA_CHECK(cudaStreamCreateWithFlags(&g_stream, cudaStreamNonBlocking));
+#if defined(SCATTERCONV_BENCH_CUDNN)
+  CUDNN_CHECK(cudnnCreate(&g_cudnn));
+  CUDNN_CHECK(cudnnSetStream(g_cudnn, g_stream));
+  std::printf("cuDNN %zu\n", cudnnGetVersion());
+#endif
+  int rt = 0;
+  cudaRuntimeGetVersion(&rt);
+  measure_ceilings();
+  std::printf("device: %s, %d SMs, CUDA runtime %d\n", prop.name, prop.multiProcessorCount, rt);
+  std::printf("measured: fp32 GEMM %.1f TFLOP/s, fp16 GEMM %.1f TFLOP/s, copy %.2f TB/s, launch %.2f us\n",
+              g_ceil.fp32_flops * 1e-12, g_ceil.fp16_flops * 1e-12, g_ceil.copy_bytes * 1e-12, g_ceil.launch_us);
+  register_all();
+  benchmark::Initialize(&argc, argv);
+  benchmark::RunSpecifiedBenchmarks();
+  std::printf("\n| case | median us | floor us | measured / (floor + launch) |\n|---|---:|---:|---:|\n");
+  for (const auto& r : g_rows)
+    std::printf("| %s | %.1f | %.2f | %.1f |\n", r.name.c_str(), r.us, r.floor_us,
+                r.us / (r.floor_us + g_ceil.launch_us));
+  return 0;
+}

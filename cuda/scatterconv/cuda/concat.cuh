@@ -1,0 +1,115 @@
+// Sparse concat on the GPU: feature maps of one grid joined along channels over the union of
+// their sites (a site missing from one input gets zeros in its channels), as
+// scatterconv::sparse_concat on the CPU. Sites: mask, scan, compaction; features: one gather
+// kernel through each input's site index, each output element written once.
+#pragma once
+
+#include <vector>
+
+#include "scatterconv/cuda/context.cuh"
+#include "scatterconv/cuda/numeric.cuh"
+#include "scatterconv/cuda/sites.cuh"
+#include "scatterconv/cuda/tensor.cuh"
+
+namespace scatterconv::cuda {
+namespace detail {
+
+constexpr int kMaxConcatInputs = 8;
+
+template <class T>
+struct ConcatArgs {
+  int n;
+  const T* features[kMaxConcatInputs];
+  const int32_t* index[kMaxConcatInputs];
+  int channels[kMaxConcatInputs];
+  int offset[kMaxConcatInputs + 1];
+  const int32_t* coords;  // output sites
+  const int32_t* count;
+  int height, width, total;
+  T* out;
+};
+
+template <class T>
+__global__ void concat_gather_kernel(ConcatArgs<T> a, int64_t rows) {
+  const int64_t e = int64_t(blockIdx.x) * blockDim.x + threadIdx.x;
+  const int64_t row = e / a.total;
+  if (row >= rows || row >= *a.count) return;
+  const int c = int(e % a.total);
+  int i = 0;
+  while (c >= a.offset[i + 1]) ++i;
+  const int32_t* s = a.coords + 3 * row;
+  const int32_t r = a.index[i][(int64_t(s[0]) * a.height + s[1]) * a.width + s[2]];
+  a.out[e] = r >= 0 ? a.features[i][int64_t(r) * a.channels[i] + (c - a.offset[i])]
+                    : Num<T>::from_float(0.f);
+}
+
+}  // namespace detail
+
+// input_indices: optional, one per input (each describing that input's sites); built into the
+// context's workspace where null. output_index, when given, receives the output's index.
+template <class T>
+void sparse_concat_into(Context& ctx, const std::vector<const DeviceSparseTensor<T>*>& inputs,
+                        DeviceSparseTensor<T>& out, DeviceSiteIndex* output_index = nullptr,
+                        const std::vector<const DeviceSiteIndex*>& input_indices = {}) {
+  constexpr const char* op = "cuda::sparse_concat";
+  using scatterconv::detail::fail;
+  if (inputs.empty()) fail(op, "inputs is empty");
+  if (inputs.size() > size_t(detail::kMaxConcatInputs))
+    fail(op, inputs.size(), " inputs; at most ", detail::kMaxConcatInputs);
+  if (!input_indices.empty() && input_indices.size() != inputs.size())
+    fail(op, "input_indices has ", input_indices.size(), " entries for ", inputs.size(), " inputs");
+  detail::ConcatArgs<T> a{};
+  a.n = int(inputs.size());
+  int64_t cap = 0;
+  for (size_t i = 0; i < inputs.size(); ++i) {
+    if (!inputs[i]) fail(op, "inputs[", i, "] is null");
+    const auto& t = *inputs[i];
+    const auto& f = *inputs[0];
+    scatterconv::detail::check_grid(op, "input", t.batch, t.height, t.width);
+    if (t.channels < 1) fail(op, "inputs[", i, "].channels = ", t.channels, " must be >= 1");
+    if (t.batch != f.batch || t.height != f.height || t.width != f.width)
+      fail(op, "inputs[", i, "] grid ", t.batch, " x ", t.height, " x ", t.width,
+           " differs from inputs[0] grid ", f.batch, " x ", f.height, " x ", f.width);
+    if (&t == &out) fail(op, "output must not be an input");
+    if (ctx.validate_inputs) validate_on_host(ctx, t, op, "inputs[i]");
+    a.channels[i] = t.channels;
+    a.offset[i + 1] = a.offset[i] + t.channels;
+    cap += t.rows();
+  }
+  const auto& f = *inputs[0];
+  const int64_t cells = int64_t(f.batch) * f.height * f.width;
+  detail::check_cells(op, cells);
+  a.total = a.offset[a.n];
+  out.shape(f.batch, f.height, f.width, a.total, std::min(cap, cells));
+  DeviceSiteIndex& index = output_index ? *output_index : ctx.ws.out_index;
+  index.shape(f.batch, f.height, f.width);
+  detail::begin_marks(ctx, cells);
+  TapGeometry same{1, 1, 1, 1, 0, 0, 1, 1, f.height, f.width, ConvDirection::forward};
+  for (const auto* t : inputs) detail::mark_reached(ctx, *t, same);
+  detail::finish_marks(ctx, index, out);
+  while (ctx.ws.extra_index.size() < inputs.size())
+    ctx.ws.extra_index.push_back(std::make_unique<DeviceSiteIndex>());
+  for (size_t i = 0; i < inputs.size(); ++i) {
+    const DeviceSiteIndex* ix = input_indices.empty() ? nullptr : input_indices[i];
+    if (ix && (ix->batch != f.batch || ix->height != f.height || ix->width != f.width))
+      fail(op, "input_indices[", i, "] does not match the grid");
+    if (!ix) {
+      build_site_index(ctx, *inputs[i], *ctx.ws.extra_index[i]);
+      ix = ctx.ws.extra_index[i].get();
+    }
+    a.features[i] = inputs[i]->features.data();
+    a.index[i] = ix->grid.data();
+  }
+  a.coords = out.coords.data();
+  a.count = out.count.data();
+  a.height = f.height;
+  a.width = f.width;
+  a.out = out.features.data();
+  const int64_t rows = out.rows();
+  if (rows == 0) return;
+  detail::concat_gather_kernel<T><<<detail::blocks_for(rows * a.total), detail::kThreads, 0,
+                                    ctx.stream()>>>(a, rows);
+  SCATTERCONV_CUDA_CHECK_LAUNCH("concat_gather_kernel");
+}
+
+}  // namespace scatterconv::cuda

@@ -1,0 +1,117 @@
+// cuda::Context: the stream, the cuBLAS handle and the reusable workspace of the operators.
+//
+// Every operator enqueues its work on ctx.stream() and draws its scratch memory from the
+// context. Buffers only grow, so once a first call has sized them, later calls with the same or
+// smaller capacities allocate nothing and can be captured into a CUDA graph (with
+// site_count = SiteCount::device, see docs/cuda.md).
+#pragma once
+
+#include <cublas_v2.h>
+#include <cuda_runtime.h>
+
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include "scatterconv/cuda/buffer.cuh"
+#include "scatterconv/cuda/error.cuh"
+
+namespace scatterconv::cuda {
+
+// How the operators compute the products.
+enum class Algo {
+  automatic,     // tiled where it applies, else gemm_scatter
+  gemm_scatter,  // the paper's path: cuBLAS GEMM of all taps, atomicAdd scatter, epilogue
+  tiled          // one kernel: output tiles gather their inputs through the site index into
+                 // shared memory, products stay in registers, epilogue fused (no atomics)
+};
+
+// Where the number of output sites of a sparse or transposed convolution is known.
+enum class SiteCount {
+  host,   // copied back after the site pass (one stream synchronisation per such call); the
+          // output's num_sites is exact
+  device  // stays in device memory; the output's num_sites is -1 and kernels are launched over
+          // its capacity (an upper bound). No host synchronisation: graph-capturable.
+};
+
+// The site grid of a tensor: B x H x W int32 holding each active site's row, or -1.
+struct DeviceSiteIndex {
+  int batch = 0, height = 0, width = 0;
+  int64_t num_sites = -1;  // -1 when only the device knows it
+  DeviceBuffer<int32_t> grid;
+
+  int64_t cells() const { return int64_t(batch) * height * width; }
+  void shape(int b, int h, int w) {
+    batch = b;
+    height = h;
+    width = w;
+    grid.reserve(size_t(cells()));
+  }
+};
+
+namespace detail {
+struct Workspace {
+  DeviceBuffer<int32_t> mask;           // the 0/1 site mask of a grid
+  DeviceBuffer<unsigned char> scan_tmp; // CUB's scan scratch
+  DeviceBuffer<float> products;         // gemm_scatter: N x (taps x Cout) products
+  DeviceBuffer<float> accum;            // gemm_scatter: fp32 accumulator of the scatter
+  DeviceBuffer<unsigned char> dense;    // dense im2col: column buffer and fp32 output tile
+  DeviceBuffer<unsigned char> cublas;   // cuBLAS workspace (graph capture needs a fixed one)
+  DeviceSiteIndex in_index, out_index;  // indices built for callers that pass none
+  std::vector<std::unique_ptr<DeviceSiteIndex>> extra_index;  // sparse_concat inputs
+  PinnedBuffer<int32_t> host_count;     // SiteCount::host: the count copied back
+};
+}  // namespace detail
+
+class Context {
+ public:
+  explicit Context(cudaStream_t stream = nullptr) : stream_(stream) {
+    int device = 0;
+    SCATTERCONV_CUDA_CHECK(cudaGetDevice(&device));
+    cudaDeviceProp prop;
+    SCATTERCONV_CUDA_CHECK(cudaGetDeviceProperties(&prop, device));
+    sm_count_ = prop.multiProcessorCount;
+    cc_major_ = prop.major;
+    cc_minor_ = prop.minor;
+    SCATTERCONV_CUBLAS_CHECK(cublasCreate(&cublas_));
+    SCATTERCONV_CUBLAS_CHECK(cublasSetStream(cublas_, stream_));
+#if defined(CUBLAS_VER_MAJOR) && CUBLAS_VER_MAJOR >= 12
+    // A fixed workspace keeps cuBLAS from allocating inside a graph capture (32 MiB is what
+    // cuBLAS asks for on Hopper). cublasSetWorkspace is not in CUDA 11.4's cuBLAS headers.
+    ws.cublas.reserve(size_t(32) << 20);
+    SCATTERCONV_CUBLAS_CHECK(cublasSetWorkspace(cublas_, ws.cublas.data(), ws.cublas.capacity()));
+#endif
+    ws.host_count.reserve(1);
+  }
+  Context(const Context&) = delete;
+  Context& operator=(const Context&) = delete;
+  ~Context() {
+    if (cublas_) cublasDestroy(cublas_);
+  }
+
+  cudaStream_t stream() const { return stream_; }
+  void set_stream(cudaStream_t s) {
+    stream_ = s;
+    SCATTERCONV_CUBLAS_CHECK(cublasSetStream(cublas_, s));
+  }
+  void synchronize() const { SCATTERCONV_CUDA_CHECK(cudaStreamSynchronize(stream_)); }
+  cublasHandle_t cublas() const { return cublas_; }
+  int sm_count() const { return sm_count_; }
+  int compute_capability() const { return cc_major_ * 10 + cc_minor_; }
+
+  // Options read by every operator.
+  Algo algo = Algo::automatic;
+  SiteCount site_count = SiteCount::host;
+  bool allow_tf32 = false;       // float GEMMs of gemm_scatter and the dense baseline on TF32
+  bool validate_inputs = false;  // copy each device input's coords to the host and check them
+  bool tiled_pipeline = true;    // tiled: double-buffered loads (false: the single-stage kernel)
+
+  detail::Workspace ws;  // scratch memory; public for the library's own headers
+
+ private:
+  cudaStream_t stream_ = nullptr;
+  cublasHandle_t cublas_ = nullptr;
+  int sm_count_ = 0, cc_major_ = 0, cc_minor_ = 0;
+};
+
+}  // namespace scatterconv::cuda

@@ -1,0 +1,264 @@
+// The three operators on device tensors: sparse_conv2d, submanifold_conv2d,
+// sparse_conv_transpose2d, with the CPU backend's semantics and argument checks.
+//
+// All work goes on ctx.stream(); weight (kernel_h x kernel_w x Cin x Cout, HWIO) and bias
+// (Cout or null) are device pointers. With ctx.site_count == SiteCount::host, sparse_conv2d and
+// sparse_conv_transpose2d synchronise the stream once, to learn their output's site count;
+// submanifold_conv2d never synchronises. With SiteCount::device none does (see docs/cuda.md).
+#pragma once
+
+#include <cuda_fp16.h>
+
+#include <cstdint>
+
+#include "scatterconv/conv_params.hpp"
+#include "scatterconv/cuda/context.cuh"
+#include "scatterconv/cuda/gemm_scatter.cuh"
+#include "scatterconv/cuda/numeric.cuh"
+#include "scatterconv/cuda/sites.cuh"
+#include "scatterconv/cuda/tensor.cuh"
+#include "scatterconv/cuda/tiled.cuh"
+#include "scatterconv/detail/check.hpp"
+#include "scatterconv/tap_geometry.hpp"
+
+namespace scatterconv::cuda {
+
+// Per-call options beyond the CPU signature.
+struct ConvOptions {
+  bool relu = false;
+  // Index of the input's sites (e.g. the output_index of the layer that made the input);
+  // built into the context's workspace when null and the tiled path needs one.
+  const DeviceSiteIndex* input_index = nullptr;
+  // sparse / transposed: receives the output's site index, for the submanifold layers that
+  // follow. The context's workspace holds it when null.
+  DeviceSiteIndex* output_index = nullptr;
+};
+
+namespace detail {
+
+using scatterconv::detail::fail;
+using scatterconv::detail::identity_t;
+
+template <class T>
+void check_device_args(Context& ctx, const char* op, const DeviceSparseTensor<T>& in,
+                       const T* weight, int cout, const Conv2dParams& params,
+                       const DeviceSparseTensor<T>* out) {
+  static_assert(is_supported_v<T>, "scatterconv::cuda operators take float or __half");
+  scatterconv::detail::check_grid(op, "input", in.batch, in.height, in.width);
+  if (in.channels < 1) fail(op, "input.channels = ", in.channels, " must be >= 1");
+  if (in.num_sites > in.capacity)
+    fail(op, "input.num_sites = ", in.num_sites, " exceeds input.capacity = ", in.capacity);
+  if (in.num_sites < -1) fail(op, "input.num_sites = ", in.num_sites, " must be >= -1");
+  if (in.rows() > INT32_MAX) fail(op, "input has ", in.rows(), " sites; rows are int32");
+  if (in.rows() > 0 && (!in.coords.data() || !in.features.data()))
+    fail(op, "input has ", in.rows(), " rows but no device buffers");
+  if (!in.count.data()) fail(op, "input has no device count (use cuda::to_device)");
+  scatterconv::detail::check_params(op, params);
+  if (weight == nullptr) fail(op, "weight is null");
+  if (cout < 1) fail(op, "out_channels = ", cout, " must be >= 1");
+  if (out == &in) fail(op, "output must not be the input tensor");
+  if (ctx.validate_inputs) validate_on_host(ctx, in, op);
+}
+
+// Algo::automatic, from the measurements in docs/cuda.md (H200): the one-to-one scatters
+// (1x1 kernels, transposed kernel == stride) are a GEMM and a store, which gemm_scatter does with
+// no atomics; fp32 FFMA tiles win only at small channel counts (cuBLAS' fp32 GEMM beats them
+// from 64 x 64 on); fp16 tensor-core tiles win everywhere but the 256-channel sparse conv.
+template <class T>
+bool use_tiled(const Context& ctx, const TapGeometry& g, int cin, int cout, bool submanifold) {
+  if (ctx.algo == Algo::gemm_scatter) return false;
+  const bool ok = tiled_supported(ctx, g.taps(), std::is_same<T, __half>::value);
+  if (!ok) return false;  // documented: falls back where the tiled kernels do not apply
+  if (ctx.algo == Algo::tiled) return true;
+  if (scatter_is_one_to_one(g)) return false;
+  const int64_t work = int64_t(cin) * cout;
+  if (std::is_same<T, __half>::value) return submanifold || work < 256 * 256;
+  return submanifold ? work <= 64 * 64 : work <= 32 * 32;
+}
+
+template <class T>
+const DeviceSiteIndex& input_index_for(Context& ctx, const DeviceSparseTensor<T>& in,
+                                       const ConvOptions& opt, const char* op) {
+  if (opt.input_index) {
+    const auto& ix = *opt.input_index;
+    if (ix.batch != in.batch || ix.height != in.height || ix.width != in.width)
+      fail(op, "input_index grid ", ix.batch, " x ", ix.height, " x ", ix.width,
+           " differs from the input grid ", in.batch, " x ", in.height, " x ", in.width);
+    if (ix.num_sites >= 0 && in.num_sites >= 0 && ix.num_sites != in.num_sites)
+      fail(op, "input_index has ", ix.num_sites, " sites but input has ", in.num_sites);
+    return ix;
+  }
+  build_site_index(ctx, in, ctx.ws.in_index);
+  return ctx.ws.in_index;
+}
+
+// Products of in's sites scattered to the sites of out_index (out already holds coords/count).
+template <class T>
+void conv_products(Context& ctx, const DeviceSparseTensor<T>& in, const T* weight, const T* bias,
+                   int cout, const TapGeometry& g, const DeviceSiteIndex& out_index,
+                   const DeviceSiteIndex* in_index, DeviceSparseTensor<T>& out, bool relu,
+                   int32_t* copy_coords_from_input) {
+  const int64_t out_rows = out.rows();
+  if (in_index) {
+    TiledArgs<T> a{};
+    a.x = in.features.data();
+    a.cin = in.channels;
+    a.in_index = in_index->grid.data();
+    a.in_h = in.height;
+    a.in_w = in.width;
+    a.out_coords = copy_coords_from_input ? in.coords.data() : out.coords.data();
+    a.out_count = copy_coords_from_input ? in.count.data() : out.count.data();
+    a.inv = inverse_geometry(g, in.height, in.width);
+    a.w = weight;
+    a.bias = bias;
+    a.cout = cout;
+    a.relu = relu;
+    a.out = out.features.data();
+    a.copy_coords = copy_coords_from_input;
+    a.copy_count = copy_coords_from_input ? out.count.data() : nullptr;
+    a.pipeline = ctx.tiled_pipeline;
+    if (out_rows == 0) {
+      if (copy_coords_from_input) set_device_count(ctx, out.count.data(), 0);
+      return;
+    }
+    tiled_conv(ctx, a, out_rows);
+    return;
+  }
+  if (copy_coords_from_input) {
+    cudaStream_t s = ctx.stream();
+    if (in.rows() > 0)
+      SCATTERCONV_CUDA_CHECK(cudaMemcpyAsync(out.coords.data(), in.coords.data(),
+                                             sizeof(int32_t) * 3 * size_t(in.rows()),
+                                             cudaMemcpyDeviceToDevice, s));
+    SCATTERCONV_CUDA_CHECK(cudaMemcpyAsync(out.count.data(), in.count.data(), sizeof(int32_t),
+                                           cudaMemcpyDeviceToDevice, s));
+  }
+  gemm_scatter_conv(ctx, in, weight, bias, cout, g, out_index, out.count.data(), out_rows, relu,
+                    out.features.data());
+}
+
+template <class T>
+void sparse_like_conv(Context& ctx, const char* op, const DeviceSparseTensor<T>& in,
+                      const T* weight, const T* bias, int cout, const Conv2dParams& params,
+                      DeviceSparseTensor<T>& out, const ConvOptions& opt, ConvDirection dir) {
+  check_device_args(ctx, op, in, weight, cout, params, &out);
+  const auto grid = dir == ConvDirection::forward
+                        ? conv_output_grid(in.height, in.width, params, op)
+                        : conv_transpose_output_grid(in.height, in.width, params, op);
+  const auto g = TapGeometry::make(params, grid[0], grid[1], dir);
+  check_cells(op, int64_t(in.batch) * grid[0] * grid[1]);
+  check_cells(op, int64_t(in.batch) * in.height * in.width);
+  out.shape(in.batch, grid[0], grid[1], cout, output_capacity(in.rows(), in.batch, g));
+  DeviceSiteIndex& out_index = opt.output_index ? *opt.output_index : ctx.ws.out_index;
+  if (opt.input_index == &out_index) fail(op, "output_index must not be the input_index");
+  const bool tiled = use_tiled<T>(ctx, g, in.channels, cout, false);
+  const DeviceSiteIndex* in_index = tiled ? &input_index_for(ctx, in, opt, op) : nullptr;
+  reached_sites(ctx, in, g, out, out_index);
+  conv_products(ctx, in, weight, bias, cout, g, out_index, in_index, out, opt.relu, nullptr);
+}
+
+}  // namespace detail
+
+// ---- sparse (regular) convolution ------------------------------------------------------------
+template <class T>
+void sparse_conv2d_into(Context& ctx, const DeviceSparseTensor<T>& input,
+                        const detail::identity_t<T>* weight, const detail::identity_t<T>* bias,
+                        int out_channels, const Conv2dParams& params, DeviceSparseTensor<T>& output,
+                        const ConvOptions& options = {}) {
+  detail::sparse_like_conv(ctx, "cuda::sparse_conv2d", input, weight, bias, out_channels, params,
+                           output, options, ConvDirection::forward);
+}
+
+template <class T>
+DeviceSparseTensor<T> sparse_conv2d(Context& ctx, const DeviceSparseTensor<T>& input,
+                                    const detail::identity_t<T>* weight,
+                                    const detail::identity_t<T>* bias, int out_channels,
+                                    const Conv2dParams& params, bool relu = false,
+                                    DeviceSiteIndex* output_index = nullptr) {
+  DeviceSparseTensor<T> out;
+  ConvOptions o;
+  o.relu = relu;
+  o.output_index = output_index;
+  sparse_conv2d_into(ctx, input, weight, bias, out_channels, params, out, o);
+  return out;
+}
+
+// ---- transposed (scatter) convolution ------------------------------------------------------
+template <class T>
+void sparse_conv_transpose2d_into(Context& ctx, const DeviceSparseTensor<T>& input,
+                                  const detail::identity_t<T>* weight,
+                                  const detail::identity_t<T>* bias, int out_channels,
+                                  const Conv2dParams& params, DeviceSparseTensor<T>& output,
+                                  const ConvOptions& options = {}) {
+  detail::sparse_like_conv(ctx, "cuda::sparse_conv_transpose2d", input, weight, bias,
+                           out_channels, params, output, options, ConvDirection::transposed);
+}
+
+template <class T>
+DeviceSparseTensor<T> sparse_conv_transpose2d(Context& ctx, const DeviceSparseTensor<T>& input,
+                                              const detail::identity_t<T>* weight,
+                                              const detail::identity_t<T>* bias, int out_channels,
+                                              const Conv2dParams& params, bool relu = false,
+                                              DeviceSiteIndex* output_index = nullptr) {
+  DeviceSparseTensor<T> out;
+  ConvOptions o;
+  o.relu = relu;
+  o.output_index = output_index;
+  sparse_conv_transpose2d_into(ctx, input, weight, bias, out_channels, params, out, o);
+  return out;
+}
+
+// ---- submanifold convolution ---------------------------------------------------------------
+// index must describe input's sites (build_site_index(input), or the output_index of the sparse
+// conv that made input). Only its grid and, when both are on the host, its count are checked
+// (a full check would need the coords on the host: ctx.validate_inputs checks the input only).
+// Never synchronises; graph-capturable.
+template <class T>
+void submanifold_conv2d_into(Context& ctx, const DeviceSparseTensor<T>& input,
+                             const DeviceSiteIndex& index, const detail::identity_t<T>* weight,
+                             const detail::identity_t<T>* bias, int out_channels,
+                             const Conv2dParams& params, DeviceSparseTensor<T>& output,
+                             const ConvOptions& options = {}) {
+  constexpr const char* op = "cuda::submanifold_conv2d";
+  detail::check_device_args(ctx, op, input, weight, out_channels, params, &output);
+  scatterconv::detail::check_submanifold_params(op, params);
+  if (index.batch != input.batch || index.height != input.height || index.width != input.width ||
+      (index.num_sites >= 0 && input.num_sites >= 0 && index.num_sites != input.num_sites))
+    scatterconv::detail::fail(op, "index (", index.batch, " x ", index.height, " x ", index.width,
+                              ", ", index.num_sites, " sites) does not describe the sites of input (",
+                              input.batch, " x ", input.height, " x ", input.width, ", ",
+                              input.num_sites, " sites)");
+  const auto g = TapGeometry::make(params, input.height, input.width, ConvDirection::forward);
+  output.shape(input.batch, input.height, input.width, out_channels, input.capacity);
+  output.num_sites = input.num_sites;
+  const bool tiled = detail::use_tiled<T>(ctx, g, input.channels, out_channels, true);
+  detail::conv_products(ctx, input, weight, bias, out_channels, g, index,
+                        tiled ? &index : nullptr, output, options.relu, output.coords.data());
+}
+
+template <class T>
+DeviceSparseTensor<T> submanifold_conv2d(Context& ctx, const DeviceSparseTensor<T>& input,
+                                         const DeviceSiteIndex& index,
+                                         const detail::identity_t<T>* weight,
+                                         const detail::identity_t<T>* bias, int out_channels,
+                                         const Conv2dParams& params, bool relu = false) {
+  DeviceSparseTensor<T> out;
+  ConvOptions o;
+  o.relu = relu;
+  submanifold_conv2d_into(ctx, input, index, weight, bias, out_channels, params, out, o);
+  return out;
+}
+
+// Builds the input's site index (into the context's workspace) first.
+template <class T>
+DeviceSparseTensor<T> submanifold_conv2d(Context& ctx, const DeviceSparseTensor<T>& input,
+                                         const detail::identity_t<T>* weight,
+                                         const detail::identity_t<T>* bias, int out_channels,
+                                         const Conv2dParams& params, bool relu = false) {
+  scatterconv::detail::check_grid("cuda::submanifold_conv2d", "input", input.batch, input.height,
+                                  input.width);
+  build_site_index(ctx, input, ctx.ws.in_index);
+  return submanifold_conv2d(ctx, input, ctx.ws.in_index, weight, bias, out_channels, params, relu);
+}
+
+}  // namespace scatterconv::cuda

@@ -1,0 +1,463 @@
+// The tiled path: one kernel per convolution, no products in DRAM, no atomics.
+//
+// The scatter  out[target(i, t)] += X[i] W_t  is regrouped by output: a block owns a tile of
+// output rows x output channels, and for each tap t it fetches, through the input's site index,
+// the input row i that reaches each of its outputs (the inverse of TapGeometry's map: the same
+// formula with the direction flipped), stages those rows and W_t in shared memory and
+// accumulates the tile's products in registers (fp32 FFMA for float, tensor cores through WMMA
+// with fp32 accumulation for __half). Taps that reach none of the tile's outputs are skipped.
+// Bias, ReLU and the cast are applied once, when the tile is written. Each output sums its taps
+// in tap order, as on the CPU, so results do not depend on scheduling.
+#pragma once
+
+#include <cuda_fp16.h>
+#include <mma.h>
+
+#include <cstdint>
+
+#include "scatterconv/cuda/context.cuh"
+#include "scatterconv/cuda/numeric.cuh"
+#include "scatterconv/cuda/sites.cuh"
+#include "scatterconv/tap_geometry.hpp"
+
+namespace scatterconv::cuda::detail {
+
+template <class T>
+struct TiledArgs {
+  const T* x;  // input features, in rows x cin
+  int cin;
+  const int32_t* in_index;  // input site grid, batch x in_h x in_w
+  int in_h, in_w;
+  const int32_t* out_coords;  // output sites (b, y, x)
+  const int32_t* out_count;
+  TapGeometry inv;  // output position -> input position, per tap
+  const T* w;       // taps x cin x cout
+  const T* bias;    // cout or null
+  int cout;
+  bool relu;
+  T* out;  // out rows x cout
+  // Optional (submanifold): copy the output sites (= the input's) and their count here.
+  int32_t* copy_coords;
+  int32_t* copy_count;
+  bool pipeline;  // double-buffered shared memory, next chunk's loads in flight during the MMAs
+};
+
+// The inverse map: an output o and tap m come from input i = o s - p + m d (forward conv) or
+// i = (o + p - m d) / s when exact (transposed), which are TapGeometry's two formulas swapped.
+inline TapGeometry inverse_geometry(const TapGeometry& g, int in_h, int in_w) {
+  TapGeometry inv = g;
+  inv.direction = g.direction == ConvDirection::forward ? ConvDirection::transposed
+                                                        : ConvDirection::forward;
+  inv.out_height = in_h;
+  inv.out_width = in_w;
+  return inv;
+}
+
+// Shared prologue: the input row feeding each (tap, tile row), -1 when none, and per tap
+// whether any row of the tile has one. Also copies coords for submanifold outputs.
+template <class T, int BM, int NT>
+__device__ inline void tile_neighbours(const TiledArgs<T>& a, int row0, int n_out, int32_t* s_nb,
+                                       int32_t* s_any) {
+  const int taps = a.inv.taps(), tid = threadIdx.x;
+  for (int i = tid; i < taps; i += NT) s_any[i] = 0;
+  if (a.copy_coords && blockIdx.y == 0) {
+    for (int i = tid; i < BM * 3; i += NT) {
+      const int64_t e = int64_t(row0) * 3 + i;
+      if (e < int64_t(n_out) * 3) a.copy_coords[e] = a.out_coords[e];
+    }
+  }
+  __syncthreads();
+  for (int i = tid; i < taps * BM; i += NT) {
+    const int t = i / BM, r = i % BM, row = row0 + r;
+    int32_t nb = -1;
+    if (row < n_out) {
+      const int32_t* c = a.out_coords + 3 * int64_t(row);
+      int iy, ix;
+      if (a.inv.target(c[1], c[2], t, iy, ix))
+        nb = a.in_index[(int64_t(c[0]) * a.in_h + iy) * a.in_w + ix];
+    }
+    s_nb[i] = nb;
+    if (nb >= 0) s_any[t] = 1;
+  }
+  __syncthreads();
+  // s_any[0 .. n) becomes the list of active taps, n in s_any[taps].
+  if (tid == 0) {
+    int n = 0;
+    for (int t = 0; t < taps; ++t)
+      if (s_any[t]) s_any[n++] = t;
+    s_any[taps] = n;
+  }
+  __syncthreads();
+}
+
+// ---- float: FFMA, BM x BN tile, TM x TN outputs per thread --------------------------------
+template <int BM, int BN, int BK, int TM, int TN>
+__device__ inline void mma_f32(const float (*As)[BM + 4], const float (*Bs)[BN], int tx, int ty,
+                               float (&acc)[TM][TN]) {
+#pragma unroll
+  for (int kk = 0; kk < BK; ++kk) {
+    float av[TM], bv[TN];
+#pragma unroll
+    for (int i = 0; i < TM; ++i) av[i] = As[kk][ty * TM + i];
+#pragma unroll
+    for (int j = 0; j < TN; ++j) bv[j] = Bs[kk][tx * TN + j];
+#pragma unroll
+    for (int i = 0; i < TM; ++i)
+#pragma unroll
+      for (int j = 0; j < TN; ++j) acc[i][j] = fmaf(av[i], bv[j], acc[i][j]);
+  }
+}
+
+template <int BM, int BN, int BK, int TM, int TN>
+__global__ void __launch_bounds__((BM / TM) * (BN / TN))
+    tiled_conv_f32_kernel(TiledArgs<float> a) {
+  constexpr int NT = (BM / TM) * (BN / TN);
+  extern __shared__ int32_t s_dyn[];
+  __shared__ __align__(16) float As[2][BK][BM + 4];
+  __shared__ __align__(16) float Bs[2][BK][BN];
+  const int row0 = blockIdx.x * BM, n0 = blockIdx.y * BN;
+  const int n_out = *a.out_count;
+  if (a.copy_count && blockIdx.x == 0 && blockIdx.y == 0 && threadIdx.x == 0)
+    *a.copy_count = n_out;  // before any early exit: the count may be 0 on the device
+  if (row0 >= n_out) return;
+  const int taps = a.inv.taps();
+  int32_t* s_nb = s_dyn;
+  int32_t* s_any = s_dyn + taps * BM;
+  tile_neighbours<float, BM, NT>(a, row0, n_out, s_nb, s_any);
+
+  const int tid = threadIdx.x, tx = tid % (BN / TN), ty = tid / (BN / TN);
+  const int cin = a.cin, cout = a.cout;
+  float acc[TM][TN];
+#pragma unroll
+  for (int i = 0; i < TM; ++i)
+#pragma unroll
+    for (int j = 0; j < TN; ++j) acc[i][j] = 0.f;
+
+  const int n_act = s_any[taps];
+  if (!a.pipeline) {
+    for (int it = 0; it < n_act; ++it) {
+      const int t = s_any[it];
+      const int32_t* nb = s_nb + t * BM;
+      const float* wt = a.w + int64_t(t) * cin * cout;
+      for (int k0 = 0; k0 < cin; k0 += BK) {
+        for (int i = tid; i < BM * BK; i += NT) {
+          const int r = i / BK, k = i % BK, row = nb[r];
+          As[0][k][r] = (row >= 0 && k0 + k < cin) ? a.x[int64_t(row) * cin + k0 + k] : 0.f;
+        }
+        for (int i = tid; i < BK * BN; i += NT) {
+          const int k = i / BN, n = i % BN;
+          Bs[0][k][n] = (k0 + k < cin && n0 + n < cout) ? wt[int64_t(k0 + k) * cout + n0 + n] : 0.f;
+        }
+        __syncthreads();
+        mma_f32<BM, BN, BK, TM, TN>(As[0], Bs[0], tx, ty, acc);
+        __syncthreads();
+      }
+    }
+  } else {
+    // Two shared stages: while stage s feeds the FFMAs, the next (tap, k-chunk)'s global loads
+    // are in flight in registers, then land in stage s ^ 1. One barrier per chunk.
+    constexpr int A_PER = BM * BK / NT, B_PER = BK * BN / NT;
+    static_assert(A_PER * NT == BM * BK && B_PER * NT == BK * BN, "tile / thread mismatch");
+    const int kchunks = (cin + BK - 1) / BK, n_iter = n_act * kchunks;
+    float ra[A_PER], rb[B_PER];
+    auto load = [&](int it) {
+      const int t = s_any[it / kchunks], k0 = (it % kchunks) * BK;
+      const int32_t* nb = s_nb + t * BM;
+      const float* wt = a.w + int64_t(t) * cin * cout;
+#pragma unroll
+      for (int q = 0; q < A_PER; ++q) {
+        const int i = tid + q * NT, r = i / BK, k = i % BK, row = nb[r];
+        ra[q] = (row >= 0 && k0 + k < cin) ? __ldg(a.x + int64_t(row) * cin + k0 + k) : 0.f;
+      }
+#pragma unroll
+      for (int q = 0; q < B_PER; ++q) {
+        const int i = tid + q * NT, k = i / BN, n = i % BN;
+        rb[q] = (k0 + k < cin && n0 + n < cout) ? __ldg(wt + int64_t(k0 + k) * cout + n0 + n) : 0.f;
+      }
+    };
+    auto store = [&](int st) {
+#pragma unroll
+      for (int q = 0; q < A_PER; ++q) {
+        const int i = tid + q * NT;
+        As[st][i % BK][i / BK] = ra[q];
+      }
+#pragma unroll
+      for (int q = 0; q < B_PER; ++q) {
+        const int i = tid + q * NT;
+        Bs[st][i / BN][i % BN] = rb[q];
+      }
+    };
+    if (n_iter > 0) {
+      load(0);
+      store(0);
+    }
+    __syncthreads();
+    for (int it = 0; it < n_iter; ++it) {
+      const int st = it & 1;
+      if (it + 1 < n_iter) load(it + 1);
+      mma_f32<BM, BN, BK, TM, TN>(As[st], Bs[st], tx, ty, acc);
+      if (it + 1 < n_iter) store(st ^ 1);
+      __syncthreads();
+    }
+  }
+#pragma unroll
+  for (int i = 0; i < TM; ++i) {
+    const int row = row0 + ty * TM + i;
+    if (row >= n_out) continue;
+#pragma unroll
+    for (int j = 0; j < TN; ++j) {
+      const int n = n0 + tx * TN + j;
+      if (n >= cout) continue;
+      float v = acc[i][j];
+      if (a.bias) v += a.bias[n];
+      if (a.relu) v = fmaxf(v, 0.f);
+      a.out[int64_t(row) * cout + n] = v;
+    }
+  }
+}
+
+// ---- __half: WMMA 16x16x16, WM x WN warps of FM x FN fragments, fp32 accumulators ----------
+template <int WM, int WN, int FM, int FN>
+__global__ void __launch_bounds__(WM * WN * 32) tiled_conv_f16_kernel(TiledArgs<__half> a) {
+#if !defined(__CUDA_ARCH__) || __CUDA_ARCH__ >= 700
+  using namespace nvcuda;
+  constexpr int BM = WM * FM * 16, BN = WN * FN * 16, BK = 32, NT = WM * WN * 32;
+  constexpr int LDA = BK + 8, LDB = BN + 8, LDC = BN + 4;
+  extern __shared__ int32_t s_dyn[];
+  // Two stages of A (BM x BK) and B (BK x BN); the fp32 tile Cs of the epilogue reuses them.
+  constexpr int STAGE = BM * LDA + BK * LDB;
+  constexpr int AB_BYTES = 2 * STAGE * 2, C_BYTES = BM * LDC * 4;
+  __shared__ __align__(128) unsigned char s_raw[AB_BYTES > C_BYTES ? AB_BYTES : C_BYTES];
+  __half* const s_ab = reinterpret_cast<__half*>(s_raw);
+  float* const Cs = reinterpret_cast<float*>(s_raw);
+  const int row0 = blockIdx.x * BM, n0 = blockIdx.y * BN;
+  const int n_out = *a.out_count;
+  if (a.copy_count && blockIdx.x == 0 && blockIdx.y == 0 && threadIdx.x == 0)
+    *a.copy_count = n_out;  // before any early exit: the count may be 0 on the device
+  if (row0 >= n_out) return;
+  const int taps = a.inv.taps();
+  int32_t* s_nb = s_dyn;
+  int32_t* s_any = s_dyn + taps * BM;
+  tile_neighbours<__half, BM, NT>(a, row0, n_out, s_nb, s_any);
+
+  const int tid = threadIdx.x, warp = tid / 32, wm = warp / WN, wn = warp % WN;
+  const int cin = a.cin, cout = a.cout;
+  // 16-byte loads when every row segment of 8 halves is whole and aligned.
+  const bool vec = (cin % 8 == 0) && (cout % 8 == 0) &&
+                   (reinterpret_cast<uintptr_t>(a.x) % 16 == 0) &&
+                   (reinterpret_cast<uintptr_t>(a.w) % 16 == 0);
+  wmma::fragment<wmma::accumulator, 16, 16, 16, float> acc[FM][FN];
+#pragma unroll
+  for (int i = 0; i < FM; ++i)
+#pragma unroll
+    for (int j = 0; j < FN; ++j) wmma::fill_fragment(acc[i][j], 0.f);
+
+  auto mma = [&](const __half* As, const __half* Bs) {
+#pragma unroll
+    for (int kk = 0; kk < BK; kk += 16) {
+      wmma::fragment<wmma::matrix_a, 16, 16, 16, __half, wmma::row_major> fa[FM];
+      wmma::fragment<wmma::matrix_b, 16, 16, 16, __half, wmma::row_major> fb[FN];
+#pragma unroll
+      for (int i = 0; i < FM; ++i)
+        wmma::load_matrix_sync(fa[i], &As[((wm * FM + i) * 16) * LDA + kk], LDA);
+#pragma unroll
+      for (int j = 0; j < FN; ++j)
+        wmma::load_matrix_sync(fb[j], &Bs[kk * LDB + (wn * FN + j) * 16], LDB);
+#pragma unroll
+      for (int i = 0; i < FM; ++i)
+#pragma unroll
+        for (int j = 0; j < FN; ++j) wmma::mma_sync(acc[i][j], fa[i], fb[j], acc[i][j]);
+    }
+  };
+
+  const __half zero = __float2half(0.f);
+  const int n_act = s_any[taps];
+  const int kchunks = (cin + BK - 1) / BK, n_iter = n_act * kchunks;
+  if (vec && a.pipeline) {
+    // Double-buffered: the next (tap, k-chunk)'s 16-byte loads are in flight in registers
+    // while the tensor cores work on the current stage. One barrier per chunk.
+    constexpr int A_PER = BM * (BK / 8) / NT, B_PER = BK * (BN / 8) / NT;
+    static_assert(A_PER * NT == BM * (BK / 8) && B_PER * NT == BK * (BN / 8), "tile / threads");
+    uint4 ra[A_PER], rb[B_PER];
+    auto load = [&](int it) {
+      const int t = s_any[it / kchunks], k0 = (it % kchunks) * BK;
+      const int32_t* nb = s_nb + t * BM;
+      const __half* wt = a.w + int64_t(t) * cin * cout;
+#pragma unroll
+      for (int q = 0; q < A_PER; ++q) {
+        const int i = tid + q * NT, r = i / (BK / 8), k = (i % (BK / 8)) * 8, row = nb[r];
+        ra[q] = make_uint4(0, 0, 0, 0);
+        if (row >= 0 && k0 + k < cin)
+          ra[q] = __ldg(reinterpret_cast<const uint4*>(a.x + int64_t(row) * cin + k0 + k));
+      }
+#pragma unroll
+      for (int q = 0; q < B_PER; ++q) {
+        const int i = tid + q * NT, k = i / (BN / 8), n = (i % (BN / 8)) * 8;
+        rb[q] = make_uint4(0, 0, 0, 0);
+        if (k0 + k < cin && n0 + n < cout)
+          rb[q] = __ldg(reinterpret_cast<const uint4*>(wt + int64_t(k0 + k) * cout + n0 + n));
+      }
+    };
+    auto store = [&](int st) {
+      __half* As = s_ab + st * STAGE;
+      __half* Bs = As + BM * LDA;
+#pragma unroll
+      for (int q = 0; q < A_PER; ++q) {
+        const int i = tid + q * NT;
+        *reinterpret_cast<uint4*>(&As[(i / (BK / 8)) * LDA + (i % (BK / 8)) * 8]) = ra[q];
+      }
+#pragma unroll
+      for (int q = 0; q < B_PER; ++q) {
+        const int i = tid + q * NT;
+        *reinterpret_cast<uint4*>(&Bs[(i / (BN / 8)) * LDB + (i % (BN / 8)) * 8]) = rb[q];
+      }
+    };
+    if (n_iter > 0) {
+      load(0);
+      store(0);
+    }
+    __syncthreads();
+    for (int it = 0; it < n_iter; ++it) {
+      const int st = it & 1;
+      if (it + 1 < n_iter) load(it + 1);
+      mma(s_ab + st * STAGE, s_ab + st * STAGE + BM * LDA);
+      if (it + 1 < n_iter) store(st ^ 1);
+      __syncthreads();
+    }
+  } else {
+    __half* As = s_ab;
+    __half* Bs = s_ab + BM * LDA;
+    for (int it = 0; it < n_iter; ++it) {
+      const int t = s_any[it / kchunks], k0 = (it % kchunks) * BK;
+      const int32_t* nb = s_nb + t * BM;
+      const __half* wt = a.w + int64_t(t) * cin * cout;
+      if (vec) {
+        for (int i = tid; i < BM * (BK / 8); i += NT) {
+          const int r = i / (BK / 8), k = (i % (BK / 8)) * 8, row = nb[r];
+          uint4 v = make_uint4(0, 0, 0, 0);
+          if (row >= 0 && k0 + k < cin)
+            v = *reinterpret_cast<const uint4*>(a.x + int64_t(row) * cin + k0 + k);
+          *reinterpret_cast<uint4*>(&As[r * LDA + k]) = v;
+        }
+        for (int i = tid; i < BK * (BN / 8); i += NT) {
+          const int k = i / (BN / 8), n = (i % (BN / 8)) * 8;
+          uint4 v = make_uint4(0, 0, 0, 0);
+          if (k0 + k < cin && n0 + n < cout)
+            v = *reinterpret_cast<const uint4*>(wt + int64_t(k0 + k) * cout + n0 + n);
+          *reinterpret_cast<uint4*>(&Bs[k * LDB + n]) = v;
+        }
+      } else {
+        for (int i = tid; i < BM * BK; i += NT) {
+          const int r = i / BK, k = i % BK, row = nb[r];
+          As[r * LDA + k] = (row >= 0 && k0 + k < cin) ? a.x[int64_t(row) * cin + k0 + k] : zero;
+        }
+        for (int i = tid; i < BK * BN; i += NT) {
+          const int k = i / BN, n = i % BN;
+          Bs[k * LDB + n] =
+              (k0 + k < cin && n0 + n < cout) ? wt[int64_t(k0 + k) * cout + n0 + n] : zero;
+        }
+      }
+      __syncthreads();
+      mma(As, Bs);
+      __syncthreads();
+    }
+  }
+#pragma unroll
+  for (int i = 0; i < FM; ++i)
+#pragma unroll
+    for (int j = 0; j < FN; ++j)
+      wmma::store_matrix_sync(&Cs[((wm * FM + i) * 16) * LDC + (wn * FN + j) * 16], acc[i][j], LDC,
+                              wmma::mem_row_major);
+  __syncthreads();
+  if (vec) {
+    for (int i = tid; i < BM * (BN / 8); i += NT) {
+      const int r = i / (BN / 8), n = (i % (BN / 8)) * 8, row = row0 + r;
+      if (row >= n_out || n0 + n >= cout) continue;
+      alignas(16) __half h[8];
+#pragma unroll
+      for (int q = 0; q < 8; ++q) {
+        float v = Cs[r * LDC + n + q];
+        if (a.bias) v += __half2float(a.bias[n0 + n + q]);
+        if (a.relu) v = fmaxf(v, 0.f);
+        h[q] = __float2half_rn(v);
+      }
+      *reinterpret_cast<uint4*>(a.out + int64_t(row) * cout + n0 + n) =
+          *reinterpret_cast<const uint4*>(h);
+    }
+  } else {
+    for (int i = tid; i < BM * BN; i += NT) {
+      const int r = i / BN, n = i % BN, row = row0 + r;
+      if (row >= n_out || n0 + n >= cout) continue;
+      float v = Cs[r * LDC + n];
+      if (a.bias) v += __half2float(a.bias[n0 + n]);
+      if (a.relu) v = fmaxf(v, 0.f);
+      a.out[int64_t(row) * cout + n0 + n] = __float2half_rn(v);
+    }
+  }
+#else
+  __trap();  // the host dispatch never picks this kernel below sm_70
+#endif
+}
+
+// Dynamic shared memory of the prologue: taps x BM neighbour rows and taps flags.
+inline size_t prologue_smem(int taps, int bm) {
+  return sizeof(int32_t) * (size_t(taps) * (bm + 1) + 1);
+}
+constexpr size_t kTiledMaxDynamicSmem = 16 * 1024;  // keeps every config under 48 KiB in all
+
+inline bool tiled_supported(const Context& ctx, int taps, bool half) {
+  if (half && ctx.compute_capability() < 70) return false;
+  return prologue_smem(taps, 64) <= kTiledMaxDynamicSmem;
+}
+
+template <class Kernel, class T>
+void launch_tiled(Kernel kernel, dim3 grid, int threads, size_t smem, cudaStream_t s,
+                  const TiledArgs<T>& a) {
+  kernel<<<grid, threads, smem, s>>>(a);
+  SCATTERCONV_CUDA_CHECK_LAUNCH("tiled_conv kernel");
+}
+
+// Picks a tile shape: narrow tiles for few output channels, short tiles when there are too
+// few blocks to fill the GPU.
+inline void tiled_conv(Context& ctx, const TiledArgs<float>& a, int64_t out_rows) {
+  if (out_rows == 0) return;
+  const int taps = a.inv.taps();
+  const int64_t wide_blocks = ((out_rows + 63) / 64) * ((a.cout + 63) / 64);
+  const bool tall = wide_blocks >= 2 * ctx.sm_count();
+  const bool narrow = a.cout <= 32;
+  const int bm = tall ? 64 : 32, bn = narrow ? 32 : 64;
+  const dim3 grid(unsigned((out_rows + bm - 1) / bm), unsigned((a.cout + bn - 1) / bn));
+  const size_t smem = prologue_smem(taps, bm);
+  cudaStream_t s = ctx.stream();
+  if (tall && !narrow)
+    launch_tiled(tiled_conv_f32_kernel<64, 64, 16, 4, 4>, grid, 256, smem, s, a);
+  else if (tall)
+    launch_tiled(tiled_conv_f32_kernel<64, 32, 16, 4, 4>, grid, 128, smem, s, a);
+  else if (!narrow)
+    launch_tiled(tiled_conv_f32_kernel<32, 64, 16, 4, 4>, grid, 128, smem, s, a);
+  else
+    launch_tiled(tiled_conv_f32_kernel<32, 32, 16, 4, 4>, grid, 64, smem, s, a);
+}
+
+inline void tiled_conv(Context& ctx, const TiledArgs<__half>& a, int64_t out_rows) {
+  if (out_rows == 0) return;
+  const int taps = a.inv.taps();
+  const int bn = a.cout <= 16 ? 16 : a.cout <= 32 ? 32 : 64;
+  const int64_t tall_blocks = ((out_rows + 63) / 64) * ((a.cout + bn - 1) / bn);
+  const bool tall = tall_blocks >= 2 * ctx.sm_count();
+  const int bm = tall ? 64 : 32;
+  const dim3 grid(unsigned((out_rows + bm - 1) / bm), unsigned((a.cout + bn - 1) / bn));
+  const size_t smem = prologue_smem(taps, bm);
+  cudaStream_t s = ctx.stream();
+  if (tall) {
+    if (bn == 64) launch_tiled(tiled_conv_f16_kernel<2, 2, 2, 2>, grid, 128, smem, s, a);
+    else if (bn == 32) launch_tiled(tiled_conv_f16_kernel<2, 2, 2, 1>, grid, 128, smem, s, a);
+    else launch_tiled(tiled_conv_f16_kernel<2, 1, 2, 1>, grid, 64, smem, s, a);
+  } else {
+    if (bn == 64) launch_tiled(tiled_conv_f16_kernel<2, 2, 1, 2>, grid, 128, smem, s, a);
+    else if (bn == 32) launch_tiled(tiled_conv_f16_kernel<2, 2, 1, 1>, grid, 128, smem, s, a);
+    else launch_tiled(tiled_conv_f16_kernel<2, 1, 1, 1>, grid, 64, smem, s, a);
+  }
+}
+
+}  // namespace scatterconv::cuda::detail

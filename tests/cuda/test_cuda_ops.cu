@@ -1,0 +1,568 @@
+// The CUDA backend against the CPU backend: every operator, float and __half, both algorithms,
+// both site-count modes, on randomized configurations; poisoned outputs, empty input, the
+// paper's 504 x 504 grid at 5,124 active sites, argument checks, CUDA errors, steady-state
+// allocations and CUDA-graph capture. Exits 77 (skipped) where no GPU is present.
+#define CATCH_CONFIG_RUNNER
+#include <catch2/catch.hpp>
+
+#include <cuda_fp16.h>
+#include <cuda_runtime.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <random>
+#include <set>
+#include <string>
+#include <vector>
+
+#include <scatterconv/cuda/scatterconv_cuda.cuh>
+#include <scatterconv/scatterconv.hpp>
+
+// No `using namespace scatterconv;` at file scope: it would make `cuda` ambiguous with
+// libcu++'s ::cuda in the code nvcc generates for CUB's kernels.
+namespace sc = scatterconv;
+namespace scu = scatterconv::cuda;
+using sc::Conv2dParams;
+using sc::SparseTensor;
+
+namespace {
+
+std::mt19937& rng() {
+  static std::mt19937 g(20240611u);
+  return g;
+}
+int uniform_int(int lo, int hi) { return std::uniform_int_distribution<int>(lo, hi)(rng()); }
+float uniform_real(float lo, float hi) { return std::uniform_real_distribution<float>(lo, hi)(rng()); }
+
+// Random sites (raster order, no duplicates): a fraction `density` of the grid, half of them in
+// clusters, so that taps both hit and miss neighbours.
+SparseTensor<float> random_tensor(int batch, int height, int width, int channels, double density) {
+  SparseTensor<float> t;
+  t.batch = batch;
+  t.height = height;
+  t.width = width;
+  t.channels = channels;
+  const int64_t cells = int64_t(batch) * height * width;
+  const int64_t want = std::max<int64_t>(1, int64_t(density * double(cells)));
+  std::set<int64_t> keys;
+  while (int64_t(keys.size()) < want) {
+    const int b = uniform_int(0, batch - 1), y = uniform_int(0, height - 1), x = uniform_int(0, width - 1);
+    keys.insert(sc::raster_key(b, y, x, height, width));
+    if (uniform_int(0, 1)) {  // a neighbour or two
+      for (int k = 0; k < 2 && int64_t(keys.size()) < want; ++k) {
+        const int yy = std::clamp(y + uniform_int(-1, 1), 0, height - 1);
+        const int xx = std::clamp(x + uniform_int(-1, 1), 0, width - 1);
+        keys.insert(sc::raster_key(b, yy, xx, height, width));
+      }
+    }
+  }
+  for (int64_t k : keys) {
+    const int64_t plane = int64_t(height) * width;
+    t.coords.push_back(int32_t(k / plane));
+    t.coords.push_back(int32_t(k % plane / width));
+    t.coords.push_back(int32_t(k % width));
+  }
+  t.features.resize(size_t(t.num_sites()) * channels);
+  for (auto& f : t.features) f = uniform_real(-1.f, 1.f);
+  return t;
+}
+
+std::vector<float> random_vector(size_t n) {
+  std::vector<float> v(n);
+  for (auto& x : v) x = uniform_real(-1.f, 1.f);
+  return v;
+}
+
+// Values exactly representable in half, so the CPU reference sees what the GPU sees.
+void round_to_half(std::vector<float>& v) {
+  for (auto& x : v) x = __half2float(__float2half_rn(x));
+}
+std::vector<__half> to_half(const std::vector<float>& v) {
+  std::vector<__half> h(v.size());
+  for (size_t i = 0; i < v.size(); ++i) h[i] = __float2half_rn(v[i]);
+  return h;
+}
+template <class T>
+std::vector<float> to_float(const std::vector<T>& v) {
+  std::vector<float> f(v.size());
+  for (size_t i = 0; i < v.size(); ++i) f[i] = scu::detail::Num<T>::to_float(v[i]);
+  return f;
+}
+template <class T>
+SparseTensor<T> convert(const SparseTensor<float>& t);
+template <>
+SparseTensor<float> convert<float>(const SparseTensor<float>& t) {
+  return t;
+}
+template <>
+SparseTensor<__half> convert<__half>(const SparseTensor<float>& t) {
+  SparseTensor<__half> h;
+  h.batch = t.batch;
+  h.height = t.height;
+  h.width = t.width;
+  h.channels = t.channels;
+  h.coords = t.coords;
+  h.features = to_half(t.features);
+  return h;
+}
+
+template <class T>
+struct DeviceArray {
+  scu::DeviceBuffer<T> buf;
+  DeviceArray() = default;
+  explicit DeviceArray(const std::vector<float>& host) {
+    buf.reserve(std::max<size_t>(host.size(), 1));
+    std::vector<T> h(host.size());
+    for (size_t i = 0; i < host.size(); ++i) h[i] = scu::detail::Num<T>::from_float(host[i]);
+    SCATTERCONV_CUDA_CHECK(cudaMemcpy(buf.data(), h.data(), sizeof(T) * h.size(), cudaMemcpyHostToDevice));
+  }
+  const T* get() const { return buf.data(); }
+};
+
+template <class T>
+constexpr double tolerance() {
+  return std::is_same<T, float>::value ? 1e-5 : 1e-2;
+}
+
+// ||gpu - cpu|| / ||cpu||, NaN-aware (an unwritten poisoned element fails).
+double relative_error(const std::vector<float>& gpu, const std::vector<float>& cpu) {
+  REQUIRE(gpu.size() == cpu.size());
+  double num = 0, den = 0;
+  for (size_t i = 0; i < gpu.size(); ++i) {
+    if (!std::isfinite(gpu[i])) return INFINITY;
+    num += (double(gpu[i]) - cpu[i]) * (double(gpu[i]) - cpu[i]);
+    den += double(cpu[i]) * cpu[i];
+  }
+  return den > 0 ? std::sqrt(num / den) : std::sqrt(num);
+}
+
+template <class T>
+void check_same(const SparseTensor<T>& gpu, const SparseTensor<float>& cpu) {
+  REQUIRE(gpu.batch == cpu.batch);
+  REQUIRE(gpu.height == cpu.height);
+  REQUIRE(gpu.width == cpu.width);
+  REQUIRE(gpu.channels == cpu.channels);
+  REQUIRE(gpu.num_sites() == cpu.num_sites());
+  REQUIRE(gpu.coords == cpu.coords);
+  const double err = relative_error(to_float(gpu.features), cpu.features);
+  INFO("relative error " << err);
+  REQUIRE(err <= tolerance<T>());
+}
+
+// Fills a device tensor's buffers with NaN (0xFF bytes) so that unwritten outputs show. Called
+// on an output that a first call has sized: the second call reuses the buffers.
+template <class T>
+void poison(scu::DeviceSparseTensor<T>& t) {
+  SCATTERCONV_CUDA_CHECK(cudaDeviceSynchronize());
+  if (t.features.data())
+    SCATTERCONV_CUDA_CHECK(cudaMemset(t.features.data(), 0xFF, sizeof(T) * t.features.capacity()));
+  if (t.coords.data())
+    SCATTERCONV_CUDA_CHECK(cudaMemset(t.coords.data(), 0xFF, sizeof(int32_t) * t.coords.capacity()));
+  SCATTERCONV_CUDA_CHECK(cudaMemset(t.count.data(), 0xFF, sizeof(int32_t)));
+}
+
+enum class Op { sparse, submanifold, transposed };
+const char* op_name(Op op) {
+  return op == Op::sparse ? "sparse" : op == Op::submanifold ? "submanifold" : "transposed";
+}
+
+Conv2dParams random_params(Op op) {
+  Conv2dParams p;
+  for (int a = 0; a < 2; ++a) {
+    if (op == Op::submanifold) {
+      p.kernel[a] = 2 * uniform_int(0, 2) + 1;
+      p.stride[a] = 1;
+      p.dilation[a] = uniform_int(1, 2);
+      p.padding[a] = p.dilation[a] * (p.kernel[a] - 1) / 2;
+    } else {
+      p.kernel[a] = uniform_int(1, 4);
+      p.stride[a] = uniform_int(1, 3);
+      p.dilation[a] = uniform_int(1, 2);
+      p.padding[a] = uniform_int(0, 2);
+    }
+  }
+  if (op == Op::transposed && uniform_int(0, 2) == 0) {  // PointPillars' kernel == stride
+    p.kernel = p.stride;
+    p.dilation = {1, 1};
+    p.padding = {0, 0};
+  }
+  return p;
+}
+
+SparseTensor<float> cpu_op(Op op, const SparseTensor<float>& in, const std::vector<float>& w,
+                           const std::vector<float>* bias, int cout, const Conv2dParams& p, bool relu) {
+  const float* b = bias ? bias->data() : nullptr;
+  switch (op) {
+    case Op::sparse: return sc::cpu::sparse_conv2d(in, w.data(), b, cout, p, relu);
+    case Op::submanifold: return sc::cpu::submanifold_conv2d(in, w.data(), b, cout, p, relu);
+    default: return sc::cpu::sparse_conv_transpose2d(in, w.data(), b, cout, p, relu);
+  }
+}
+
+template <class T>
+void gpu_op(scu::Context& ctx, Op op, const scu::DeviceSparseTensor<T>& in, const T* w, const T* b,
+            int cout, const Conv2dParams& p, bool relu, scu::DeviceSparseTensor<T>& out) {
+  scu::ConvOptions o;
+  o.relu = relu;
+  switch (op) {
+    case Op::sparse: scu::sparse_conv2d_into(ctx, in, w, b, cout, p, out, o); break;
+    case Op::submanifold: {
+      scu::DeviceSiteIndex index;
+      scu::build_site_index(ctx, in, index);
+      scu::submanifold_conv2d_into(ctx, in, index, w, b, cout, p, out, o);
+      ctx.synchronize();  // index dies here
+      break;
+    }
+    default: scu::sparse_conv_transpose2d_into(ctx, in, w, b, cout, p, out, o);
+  }
+}
+
+// One configuration: CPU reference vs GPU for every algorithm and site-count mode.
+template <class T>
+void compare_op(scu::Context& ctx, Op op, SparseTensor<float> in, int cout, const Conv2dParams& p,
+                bool with_bias, bool relu) {
+  auto w = random_vector(size_t(p.kernel_volume()) * in.channels * cout);
+  auto bias = random_vector(size_t(cout));
+  if (std::is_same<T, __half>::value) {
+    round_to_half(in.features);
+    round_to_half(w);
+    round_to_half(bias);
+  }
+  const auto ref = cpu_op(op, in, w, with_bias ? &bias : nullptr, cout, p, relu);
+  const DeviceArray<T> dw(w), db(bias);
+  auto din = scu::to_device(ctx, convert<T>(in));
+  for (int variant = 0; variant < 3; ++variant)
+    for (auto count : {scu::SiteCount::host, scu::SiteCount::device}) {
+      // 0: gemm_scatter, 1: tiled (double-buffered), 2: tiled single-stage
+      const auto algo = variant == 0 ? scu::Algo::gemm_scatter : scu::Algo::tiled;
+      ctx.tiled_pipeline = variant != 2;
+      INFO(op_name(op) << " variant " << variant << " count " << int(count) << " cin " << in.channels
+                       << " cout " << cout << " k " << p.kernel[0] << "x" << p.kernel[1] << " s "
+                       << p.stride[0] << "," << p.stride[1] << " p " << p.padding[0] << ","
+                       << p.padding[1] << " d " << p.dilation[0] << "," << p.dilation[1] << " grid "
+                       << in.batch << "x" << in.height << "x" << in.width << " sites "
+                       << in.num_sites());
+      ctx.algo = algo;
+      ctx.site_count = count;
+      scu::DeviceSparseTensor<T> out;
+      gpu_op<T>(ctx, op, din, dw.get(), with_bias ? db.get() : nullptr, cout, p, relu, out);
+      poison(out);
+      gpu_op<T>(ctx, op, din, dw.get(), with_bias ? db.get() : nullptr, cout, p, relu, out);
+      check_same(scu::to_host(ctx, out), ref);
+    }
+  ctx.algo = scu::Algo::automatic;
+  ctx.site_count = scu::SiteCount::host;
+  ctx.tiled_pipeline = true;
+}
+
+template <class T>
+void randomized(Op op, int configs) {
+  scu::Context ctx;
+  for (int i = 0; i < configs; ++i) {
+    const auto p = random_params(op);
+    const int batch = uniform_int(1, 3), h = uniform_int(4, 40), w = uniform_int(4, 40);
+    const int cin = uniform_int(1, 3) == 1 ? uniform_int(1, 20) : 8 * uniform_int(1, 6);
+    const int cout = uniform_int(1, 3) == 1 ? uniform_int(1, 20) : 8 * uniform_int(1, 10);
+    const auto in = random_tensor(batch, h, w, cin, uniform_real(0.02f, 0.5f));
+    bool ok = true;
+    try {
+      if (op == Op::transposed) sc::conv_transpose_output_grid(h, w, p);
+      else sc::conv_output_grid(h, w, p);
+    } catch (const std::invalid_argument&) {
+      ok = false;  // kernel does not fit: checked in the argument tests
+    }
+    if (!ok) continue;
+    compare_op<T>(ctx, op, in, cout, p, uniform_int(0, 1) == 1, uniform_int(0, 1) == 1);
+  }
+}
+
+}  // namespace
+
+TEST_CASE("cuda operators match the CPU backend on random configurations (float)", "[cuda]") {
+  randomized<float>(Op::sparse, 25);
+  randomized<float>(Op::submanifold, 25);
+  randomized<float>(Op::transposed, 25);
+}
+
+TEST_CASE("cuda operators match the CPU backend on random configurations (half)", "[cuda]") {
+  randomized<__half>(Op::sparse, 20);
+  randomized<__half>(Op::submanifold, 20);
+  randomized<__half>(Op::transposed, 20);
+}
+
+TEMPLATE_TEST_CASE("cuda operators on the paper's 504 x 504 grid with 5,124 sites", "[cuda]",
+                   float, __half) {
+  scu::Context ctx;
+  const auto in = random_tensor(1, 504, 504, 64, 5124.0 / (504.0 * 504.0));
+  REQUIRE(in.num_sites() == 5124);
+  Conv2dParams sub;  // 3x3, stride 1, padding 1
+  sub.padding = {1, 1};
+  Conv2dParams down = sub;  // 3x3, stride 2, padding 1
+  down.stride = {2, 2};
+  Conv2dParams up;  // 2x2, stride 2
+  up.kernel = {2, 2};
+  up.stride = {2, 2};
+  compare_op<TestType>(ctx, Op::submanifold, in, 64, sub, true, true);
+  compare_op<TestType>(ctx, Op::sparse, in, 128, down, true, true);
+  compare_op<TestType>(ctx, Op::transposed, in, 64, up, true, false);
+}
+
+TEMPLATE_TEST_CASE("cuda operators on empty input", "[cuda]", float, __half) {
+  scu::Context ctx;
+  SparseTensor<float> empty;
+  empty.height = 9;
+  empty.width = 7;
+  empty.channels = 5;
+  Conv2dParams p;
+  p.padding = {1, 1};
+  for (auto algo : {scu::Algo::gemm_scatter, scu::Algo::tiled}) {
+    ctx.algo = algo;
+    for (Op op : {Op::sparse, Op::submanifold, Op::transposed})
+      compare_op<TestType>(ctx, op, empty, 6, p, true, true);
+  }
+}
+
+TEMPLATE_TEST_CASE("submanifold reuses the output index of a sparse conv", "[cuda]", float, __half) {
+  scu::Context ctx;
+  auto in = random_tensor(2, 30, 26, 16, 0.1);
+  auto w1 = random_vector(9 * 16 * 24), w2 = random_vector(9 * 24 * 24), b = random_vector(24);
+  if (std::is_same<TestType, __half>::value) {
+    round_to_half(in.features);
+    round_to_half(w1);
+    round_to_half(w2);
+    round_to_half(b);
+  }
+  Conv2dParams down;
+  down.stride = {2, 2};
+  down.padding = {1, 1};
+  Conv2dParams sub;
+  sub.padding = {1, 1};
+  auto mid = sc::cpu::sparse_conv2d(in, w1.data(), b.data(), 24, down, true);
+  if (std::is_same<TestType, __half>::value) round_to_half(mid.features);
+  const auto ref = sc::cpu::submanifold_conv2d(mid, w2.data(), b.data(), 24, sub, true);
+  const DeviceArray<TestType> dw1(w1), dw2(w2), db(b);
+  for (auto count : {scu::SiteCount::host, scu::SiteCount::device}) {
+    ctx.site_count = count;
+    auto din = scu::to_device(ctx, convert<TestType>(in));
+    scu::DeviceSiteIndex index;
+    auto dmid = scu::sparse_conv2d(ctx, din, dw1.get(), db.get(), 24, down, true, &index);
+    auto dout = scu::submanifold_conv2d(ctx, dmid, index, dw2.get(), db.get(), 24, sub, true);
+    check_same(scu::to_host(ctx, dout), ref);
+  }
+}
+
+TEMPLATE_TEST_CASE("dense im2col + cuBLAS matches the CPU im2col", "[cuda]", float, __half) {
+  scu::Context ctx;
+  for (int i = 0; i < 6; ++i) {
+    Conv2dParams p = random_params(Op::sparse);
+    const int cin = uniform_int(1, 24), cout = uniform_int(1, 40), h = uniform_int(6, 30), w = uniform_int(6, 30);
+    try {
+      sc::conv_output_grid(h, w, p);
+    } catch (const std::invalid_argument&) {
+      continue;
+    }
+    sc::DenseTensor<float> in(uniform_int(1, 2), h, w, cin);
+    for (auto& v : in.data) v = uniform_real(-1, 1);
+    auto wt = random_vector(size_t(p.kernel_volume()) * cin * cout), b = random_vector(size_t(cout));
+    if (std::is_same<TestType, __half>::value) {
+      round_to_half(in.data);
+      round_to_half(wt);
+      round_to_half(b);
+    }
+    const auto ref = sc::dense::conv2d_im2col(in, wt.data(), b.data(), cout, p, true);
+    sc::DenseTensor<TestType> hin(in.batch, h, w, cin);
+    for (size_t k = 0; k < in.data.size(); ++k) hin.data[k] = scu::detail::Num<TestType>::from_float(in.data[k]);
+    scu::DeviceDenseTensor<TestType> din;
+    scu::to_device(ctx, hin, din);
+    const DeviceArray<TestType> dw(wt), db(b);
+    auto out = scu::to_host(ctx, scu::dense_conv2d_im2col(ctx, din, dw.get(), db.get(), cout, p, true));
+    REQUIRE(out.height == ref.height);
+    REQUIRE(out.width == ref.width);
+    REQUIRE(relative_error(to_float(out.data), ref.data) <= tolerance<TestType>());
+  }
+}
+
+TEMPLATE_TEST_CASE("sparse concat matches the CPU", "[cuda]", float, __half) {
+  scu::Context ctx;
+  const auto a = random_tensor(2, 20, 17, 5, 0.2), b = random_tensor(2, 20, 17, 8, 0.1),
+             c = random_tensor(2, 20, 17, 3, 0.3);
+  const auto ref = sc::sparse_concat<float>({&a, &b, &c});
+  for (auto count : {scu::SiteCount::host, scu::SiteCount::device}) {
+    ctx.site_count = count;
+    auto da = scu::to_device(ctx, convert<TestType>(a)), db = scu::to_device(ctx, convert<TestType>(b)),
+         dc = scu::to_device(ctx, convert<TestType>(c));
+    scu::DeviceSparseTensor<TestType> out;
+    scu::sparse_concat_into<TestType>(ctx, {&da, &db, &dc}, out);
+    poison(out);
+    scu::sparse_concat_into<TestType>(ctx, {&da, &db, &dc}, out);
+    auto h = scu::to_host(ctx, out);
+    auto hf = ref;
+    if (std::is_same<TestType, __half>::value) round_to_half(hf.features);
+    check_same(h, hf);
+  }
+}
+
+TEST_CASE("cuda operators reject bad input like the CPU", "[cuda]") {
+  scu::Context ctx;
+  const auto in = random_tensor(1, 12, 12, 4, 0.2);
+  auto din = scu::to_device(ctx, in);
+  const DeviceArray<float> w(random_vector(25 * 4 * 4));
+  Conv2dParams p;
+  scu::DeviceSparseTensor<float> out;
+  p.stride = {0, 1};
+  CHECK_THROWS_AS(scu::sparse_conv2d_into(ctx, din, w.get(), nullptr, 4, p, out), std::invalid_argument);
+  CHECK_THROWS_WITH(scu::sparse_conv2d_into(ctx, din, w.get(), nullptr, 4, p, out),
+                    Catch::Contains("params.stride[0] (y) = 0 must be >= 1"));
+  p = Conv2dParams{};
+  CHECK_THROWS_AS(scu::sparse_conv2d_into(ctx, din, nullptr, nullptr, 4, p, out), std::invalid_argument);
+  CHECK_THROWS_AS(scu::sparse_conv2d_into(ctx, din, w.get(), nullptr, 0, p, out), std::invalid_argument);
+  CHECK_THROWS_AS(scu::sparse_conv2d_into(ctx, din, w.get(), nullptr, 4, p, din), std::invalid_argument);
+  p.kernel = {20, 20};  // does not fit the 12 x 12 grid
+  CHECK_THROWS_AS(scu::sparse_conv2d_into(ctx, din, w.get(), nullptr, 4, p, out), std::invalid_argument);
+  Conv2dParams even;
+  even.kernel = {2, 2};
+  CHECK_THROWS_WITH(scu::submanifold_conv2d(ctx, din, w.get(), nullptr, 4, even),
+                    Catch::Contains("must be odd for submanifold conv"));
+  Conv2dParams nopad;  // 3x3 without padding 1
+  CHECK_THROWS_WITH(scu::submanifold_conv2d(ctx, din, w.get(), nullptr, 4, nopad),
+                    Catch::Contains("must be dilation * (kernel - 1) / 2"));
+  scu::DeviceSiteIndex wrong;
+  wrong.shape(1, 11, 12);
+  Conv2dParams same;
+  same.padding = {1, 1};
+  CHECK_THROWS_WITH(scu::submanifold_conv2d(ctx, din, wrong, w.get(), nullptr, 4, same),
+                    Catch::Contains("does not describe the sites of input"));
+  // Host tensors are validated on the way to the device; device tensors on request.
+  auto bad = in;
+  std::swap(bad.coords[0], bad.coords[3]);
+  std::swap(bad.coords[1], bad.coords[4]);
+  std::swap(bad.coords[2], bad.coords[5]);
+  CHECK_THROWS_WITH(scu::to_device(ctx, bad), Catch::Contains("raster order"));
+  auto dbad = scu::to_device(ctx, bad, /*validate=*/false);
+  ctx.validate_inputs = true;
+  CHECK_THROWS_WITH(scu::sparse_conv2d_into(ctx, dbad, w.get(), nullptr, 4, same, out),
+                    Catch::Contains("raster order"));
+  CHECK_NOTHROW(scu::sparse_conv2d_into(ctx, din, w.get(), nullptr, 4, same, out));
+}
+
+TEST_CASE("CUDA failures raise cuda::Error naming the call, file and line", "[cuda]") {
+  try {
+    SCATTERCONV_CUDA_CHECK(cudaSetDevice(123456));
+    FAIL("no throw");
+  } catch (const scu::Error& e) {
+    CHECK(e.call().find("cudaSetDevice") != std::string::npos);
+    CHECK(e.file().find("test_cuda_ops.cu") != std::string::npos);
+    CHECK(e.line() > 0);
+    CHECK(std::string(e.what()).find("cudaSetDevice(123456)") != std::string::npos);
+  }
+  cudaGetLastError();
+  try {
+    SCATTERCONV_CUBLAS_CHECK(cublasSetStream(nullptr, nullptr));
+    FAIL("no throw");
+  } catch (const scu::Error& e) {
+    CHECK(std::string(e.what()).find("CUBLAS_STATUS_NOT_INITIALIZED") != std::string::npos);
+  }
+}
+
+TEMPLATE_TEST_CASE("steady-state calls allocate nothing; a captured graph replays new frames",
+                   "[cuda]", float, __half) {
+  scu::Context ctx;
+  cudaStream_t stream;
+  SCATTERCONV_CUDA_CHECK(cudaStreamCreateWithFlags(&stream, cudaStreamNonBlocking));
+  ctx.set_stream(stream);
+  ctx.site_count = scu::SiteCount::device;
+  const int cin = 16, cmid = 32;
+  Conv2dParams down;
+  down.stride = {2, 2};
+  down.padding = {1, 1};
+  Conv2dParams sub;
+  sub.padding = {1, 1};
+  Conv2dParams up;
+  up.kernel = {2, 2};
+  up.stride = {2, 2};
+  auto w1 = random_vector(9 * cin * cmid), w2 = random_vector(9 * cmid * cmid),
+       w3 = random_vector(4 * cmid * cin), b = random_vector(cmid);
+  if (std::is_same<TestType, __half>::value) {
+    round_to_half(w1);
+    round_to_half(w2);
+    round_to_half(w3);
+    round_to_half(b);
+  }
+  const DeviceArray<TestType> dw1(w1), dw2(w2), dw3(w3), db(b);
+  const int64_t capacity = 600;
+  scu::DeviceSparseTensor<TestType> in, mid, mid2, out;
+  scu::DeviceSiteIndex index;
+  auto frame = [&](const SparseTensor<float>& host) {
+    scu::to_device(ctx, convert<TestType>(host), in, true, capacity);
+    in.num_sites = -1;  // the graph must read the count from the device
+  };
+  auto network = [&]() {
+    scu::ConvOptions o;
+    o.relu = true;
+    o.output_index = &index;
+    scu::sparse_conv2d_into(ctx, in, dw1.get(), db.get(), cmid, down, mid, o);
+    scu::submanifold_conv2d_into(ctx, mid, index, dw2.get(), db.get(), cmid, sub, mid2, o);
+    scu::ConvOptions u;
+    u.input_index = &index;
+    scu::sparse_conv_transpose2d_into(ctx, mid2, dw3.get(), nullptr, cin, up, out, u);
+  };
+  auto reference = [&](SparseTensor<float> host) {
+    if (std::is_same<TestType, __half>::value) round_to_half(host.features);
+    auto m = sc::cpu::sparse_conv2d(host, w1.data(), b.data(), cmid, down, true);
+    if (std::is_same<TestType, __half>::value) round_to_half(m.features);
+    auto m2 = sc::cpu::submanifold_conv2d(m, w2.data(), b.data(), cmid, sub, true);
+    if (std::is_same<TestType, __half>::value) round_to_half(m2.features);
+    return sc::cpu::sparse_conv_transpose2d(m2, w3.data(), nullptr, cin, up, false);
+  };
+  const auto f0 = random_tensor(1, 48, 40, cin, 0.25);
+  REQUIRE(f0.num_sites() <= capacity);
+  frame(f0);
+  network();  // sizes every buffer
+  ctx.synchronize();
+  check_same(scu::to_host(ctx, out), reference(f0));
+  const int64_t before = scu::allocation_count();
+  network();
+  ctx.synchronize();
+  CHECK(scu::allocation_count() == before);
+
+  cudaGraph_t graph;
+  cudaGraphExec_t exec;
+  SCATTERCONV_CUDA_CHECK(cudaStreamBeginCapture(stream, cudaStreamCaptureModeGlobal));
+  network();
+  SCATTERCONV_CUDA_CHECK(cudaStreamEndCapture(stream, &graph));
+  SCATTERCONV_CUDA_CHECK(cudaGraphInstantiateWithFlags(&exec, graph, 0));
+  CHECK(scu::allocation_count() == before);
+  // New frames, other sites and counts, same buffers: copy in, replay, compare.
+  for (double density : {0.1, 0.3, 0.0, 0.02}) {
+    auto f = random_tensor(1, 48, 40, cin, std::max(density, 0.01));
+    if (density == 0.0) {  // an empty frame
+      f.coords.clear();
+      f.features.clear();
+    }
+    REQUIRE(f.num_sites() <= capacity);
+    frame(f);
+    SCATTERCONV_CUDA_CHECK(cudaGraphLaunch(exec, stream));
+    SCATTERCONV_CUDA_CHECK(cudaStreamSynchronize(stream));
+    check_same(scu::to_host(ctx, out), reference(f));
+  }
+  CHECK(scu::allocation_count() == before);
+  cudaGraphExecDestroy(exec);
+  cudaGraphDestroy(graph);
+  ctx.set_stream(nullptr);
+  cudaStreamDestroy(stream);
+}
+
+int main(int argc, char** argv) {
+  int devices = 0;
+  const cudaError_t e = cudaGetDeviceCount(&devices);
+  if (e != cudaSuccess || devices == 0) {
+    std::printf("SKIPPED: no CUDA device (%s)\n",
+                e != cudaSuccess ? cudaGetErrorString(e) : "cudaGetDeviceCount returned 0");
+    return 77;
+  }
+  cudaDeviceProp prop;
+  cudaGetDeviceProperties(&prop, 0);
+  std::printf("device: %s (sm_%d%d)\n", prop.name, prop.major, prop.minor);
+  return Catch::Session().run(argc, argv);
+}
