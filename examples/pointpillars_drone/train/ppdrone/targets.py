@@ -1,0 +1,110 @@
+"""Target assignment: ground-truth boxes -> anchor labels, box residuals and direction bins.
+
+Interpreter: any python3 with torch >= 1.13.
+
+A GT box belongs to the layer holding its centre z (anchors.anchor_layer_of_z) and is matched
+only to that layer's anchors (the paper's per-layer classes drone_0 .. drone_{L-1}): to the
+anchors of every other layer it is simply not there. For an anchor, IoU is the rotated BEV
+IoU with the GTs of its own layer:
+  positive   max IoU >= matched_threshold (0.4), or it is (one of) a GT's best anchor(s)
+             (highest IoU over that GT's layer, IoU > 0) when force_best_anchor is set;
+  negative   max IoU <  unmatched_threshold (0.35) and not forced;
+  ignored    otherwise.
+A GT whose centre is outside all layers cannot be matched; it is counted
+(gt_out_of_layers), never silently lost.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Dict
+
+import torch
+
+from .anchors import anchor_layer_of_z
+from .box_coder import direction_target, encode
+from .config import Config
+from .iou import bev_iou
+
+
+@dataclass
+class Targets:
+    labels: torch.Tensor  # (N,) int8: 1 positive, 0 negative, -1 ignored; N = H W A
+    pos_index: torch.Tensor  # (K,) long flat anchor indices of the positives
+    box_targets: torch.Tensor  # (K, 7) encoded residuals
+    dir_targets: torch.Tensor  # (K,) long direction bins
+    pos_gt: torch.Tensor  # (K,) long GT of each positive
+    stats: Dict[str, int] = field(default_factory=dict)
+
+
+class TargetAssigner:
+    def __init__(self, cfg: Config, anchors: torch.Tensor):
+        """anchors: (H, W, A, 7) from anchors.make_anchors."""
+        self.cfg = cfg
+        h, w, a, _ = anchors.shape
+        self.shape = (h, w, a)
+        self.anchors = anchors.reshape(-1, 7).to(torch.float64)
+        r = len(cfg.anchors.rotations_deg)
+        self.num_layers = a // r
+        # Per layer: the flat indices of its anchors, (H W R,).
+        idx = torch.arange(h * w * a).reshape(h * w, self.num_layers, r)
+        self.layer_index = [idx[:, l, :].reshape(-1) for l in range(self.num_layers)]
+        la, wa = cfg.anchors.size[0], cfg.anchors.size[1]
+        self.anchor_radius = 0.5 * (la * la + wa * wa) ** 0.5
+
+    def assign(self, gt_boxes: torch.Tensor) -> Targets:
+        cfg = self.cfg.anchors
+        n = self.anchors.shape[0]
+        gt = gt_boxes.to(torch.float64).reshape(-1, 7)
+        max_iou = torch.zeros(n, dtype=torch.float64)
+        best_gt = torch.full((n,), -1, dtype=torch.long)
+        forced = torch.zeros(n, dtype=torch.bool)
+        forced_gt = torch.full((n,), -1, dtype=torch.long)
+        layers = anchor_layer_of_z(gt[:, 2], self.cfg) if len(gt) else torch.zeros(0, dtype=torch.long)
+        gt_without_overlap = 0
+        for g in range(gt.shape[0]):
+            layer = int(layers[g])
+            if layer < 0:
+                continue
+            cand = self.layer_index[layer]
+            anc = self.anchors[cand]
+            # Only anchors whose bounding circle meets the GT's can overlap it.
+            reach = self.anchor_radius + 0.5 * float(torch.sqrt(gt[g, 3] ** 2 + gt[g, 4] ** 2))
+            near = (anc[:, 0] - gt[g, 0]) ** 2 + (anc[:, 1] - gt[g, 1]) ** 2 < reach * reach
+            cand, anc = cand[near], anc[near]
+            if cand.numel() == 0:
+                gt_without_overlap += 1
+                continue
+            iou = bev_iou(anc, gt[g].expand_as(anc))
+            better = iou > max_iou[cand]
+            max_iou[cand[better]] = iou[better]
+            best_gt[cand[better]] = g
+            top = iou.max()
+            if top <= 0:
+                gt_without_overlap += 1
+                continue
+            if cfg.force_best_anchor:
+                winners = cand[iou == top]
+                forced[winners] = True
+                forced_gt[winners] = g
+        labels = torch.full((n,), -1, dtype=torch.int8)
+        labels[max_iou < cfg.unmatched_threshold] = 0
+        pos = (max_iou >= cfg.matched_threshold) | forced
+        labels[pos] = 1
+        pos_index = torch.nonzero(pos, as_tuple=False).squeeze(1)
+        pos_gt = torch.where(forced[pos_index] & (max_iou[pos_index] < cfg.matched_threshold),
+                             forced_gt[pos_index], best_gt[pos_index])
+        matched = gt[pos_gt] if len(pos_gt) else torch.zeros(0, 7, dtype=torch.float64)
+        box_targets = encode(matched, self.anchors[pos_index]).to(torch.float32)
+        dir_targets = direction_target(matched[:, 6], self.cfg)
+        gt_with_pos = int(torch.unique(pos_gt).numel())
+        stats = {
+            "gt": int(gt.shape[0]),
+            "gt_out_of_layers": int((layers < 0).sum()) if len(gt) else 0,
+            "gt_without_overlap": gt_without_overlap,
+            "gt_with_positive": gt_with_pos,
+            "positives": int(pos_index.numel()),
+            "forced_positives": int((forced & (max_iou < cfg.matched_threshold)).sum()),
+            "negatives": int((labels == 0).sum()),
+        }
+        return Targets(labels=labels, pos_index=pos_index, box_targets=box_targets,
+                       dir_targets=dir_targets, pos_gt=pos_gt, stats=stats)

@@ -1,0 +1,14 @@
+# The PyTorch training reference (examples/pointpillars_drone/train/): its pytest suite, run by
+# CTest with a python3 that has torch (Debian: /usr/bin/python3 + python3-torch). When torch,
+# numpy or pytest is missing, run_tests.py prints why and exits 77, which CTest reports as
+# skipped. The same suite by hand:  /usr/bin/python3 -m pytest tests/pointpillars_drone/train -q
+set(SCATTERCONV_TORCH_PYTHON "/usr/bin/python3" CACHE FILEPATH "A python3 that has torch (Debian: python3-torch)")
+add_test(NAME pointpillars_drone_train_pytest
+         COMMAND ${SCATTERCONV_TORCH_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/run_tests.py
+         WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+set_tests_properties(pointpillars_drone_train_pytest PROPERTIES
+  SKIP_RETURN_CODE 77
+  TIMEOUT 600
+  LABELS "python;training"
+  # No __pycache__ in the source tree.
+  ENVIRONMENT "PYTHONDONTWRITEBYTECODE=1")
