@@ -21,3 +21,6 @@ if(benchmark_FOUND)
   target_link_libraries(bench_pillarize PRIVATE pointpillars::pillars scatterconv::scatterconv benchmark::benchmark)
   target_compile_options(bench_pillarize PRIVATE -Wall -Wextra)
 endif()
+# The pillarizer's rounding must be the training reference's: no fused multiply-add.
+target_compile_options(pointpillars_pillars INTERFACE $<$<COMPILE_LANGUAGE:CXX>:-ffp-contract=off>
+                                                      $<$<COMPILE_LANGUAGE:CUDA>:--fmad=false>)

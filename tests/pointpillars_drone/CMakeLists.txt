@@ -129,3 +129,17 @@ target_compile_definitions(test_pointpillars_data PRIVATE LAS_TEST_DATA_DIR="${_
 add_test(NAME frame_splitter COMMAND test_pointpillars_data "[frames]")
 add_test(NAME las_frames COMMAND test_pointpillars_data "[las_frames]")
 add_test(NAME pillarizer COMMAND test_pointpillars_data "[pillars]")
+
+# The CUDA pillarizer against the CPU one; built wherever nvcc is, skipped (77) without a GPU.
+if(TARGET scatterconv::cuda)
+  enable_language(CUDA)
+  add_executable(test_pillarizer_cuda test_pillarizer_cuda.cu)
+  target_link_libraries(test_pillarizer_cuda PRIVATE pointpillars::pillars scatterconv::cuda Catch2::Catch2)
+  target_compile_features(test_pillarizer_cuda PRIVATE cxx_std_17 cuda_std_17)
+  target_compile_options(test_pillarizer_cuda PRIVATE $<$<COMPILE_LANGUAGE:CUDA>:-diag-suppress=20012,20013,20015>)
+  add_test(NAME pillarizer_cuda COMMAND test_pillarizer_cuda)
+  set_tests_properties(pillarizer_cuda PROPERTIES SKIP_RETURN_CODE 77 LABELS cuda)
+endif()
+
+# The PyTorch training reference's tests (pytest through CTest).
+add_subdirectory(train)
