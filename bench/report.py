@@ -2,7 +2,8 @@
 """Turns bench_conv_cpu's JSON output into the Markdown tables of docs/benchmarks.md.
 
 Interpreter: any python3 (standard library only).
-Usage: bench_conv_cpu --benchmark_out=cpu.json --benchmark_out_format=json
+Usage: bench_conv_cpu --benchmark_repetitions=3 --benchmark_report_aggregates_only=true \
+           --benchmark_out=cpu.json --benchmark_out_format=json
        python3 bench/report.py cpu.json
 Every ratio is taken from one run of the binary: sparse and dense on the same data and weights.
 """
@@ -16,7 +17,8 @@ def load(path):
         data = json.load(f)
     rows = {}
     for b in data["benchmarks"]:
-        if b.get("run_type") == "aggregate":
+        # With --benchmark_repetitions the median is used; single runs are taken as they are.
+        if b.get("run_type") == "aggregate" and b.get("aggregate_name") != "median":
             continue
         m = re.match(r"BM_(\w+)/layout:(\d)(?:/channels:(\d+))?", b["name"])
         if not m:
