@@ -3,7 +3,7 @@
 #
 # Targets: pointpillars::las (LAS reader/writer, las-info), pointpillars::frames (frame
 # splitter, sensor transform, LAS framing), pointpillars::pillars (the pillarizer),
-# bench_pillarize.
+# pointpillars::postprocess (anchors, decode, IoU, NMS), bench_pillarize.
 add_subdirectory(las)
 
 add_library(pointpillars_frames INTERFACE)
@@ -15,6 +15,9 @@ add_library(pointpillars_pillars INTERFACE)
 add_library(pointpillars::pillars ALIAS pointpillars_pillars)
 target_include_directories(pointpillars_pillars INTERFACE ${CMAKE_CURRENT_SOURCE_DIR}/pillars/include)
 target_link_libraries(pointpillars_pillars INTERFACE pointpillars::frames)
+
+# Anchors, box decoding, rotated IoU, NMS (docs/postprocess.md).
+add_subdirectory(postprocess)
 
 if(benchmark_FOUND)
   add_executable(bench_pillarize pillars/bench_pillarize.cpp)

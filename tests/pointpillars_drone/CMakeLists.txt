@@ -143,3 +143,6 @@ endif()
 
 # The PyTorch training reference's tests (pytest through CTest).
 add_subdirectory(train)
+
+# Post-processing (anchors, decode, IoU, NMS) and its parity with the PyTorch reference.
+add_subdirectory(postprocess)
