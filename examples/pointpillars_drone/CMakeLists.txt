@@ -3,7 +3,8 @@
 #
 # Targets: pointpillars::las (LAS reader/writer, las-info), pointpillars::frames (frame
 # splitter, sensor transform, LAS framing), pointpillars::pillars (the pillarizer),
-# pointpillars::postprocess (anchors, decode, IoU, NMS), bench_pillarize.
+# pointpillars::postprocess (anchors, decode, IoU, NMS), pointpillars::network (weights file,
+# CPU inference), bench_pillarize.
 add_subdirectory(las)
 
 add_library(pointpillars_frames INTERFACE)
@@ -18,6 +19,8 @@ target_link_libraries(pointpillars_pillars INTERFACE pointpillars::frames)
 
 # Anchors, box decoding, rotated IoU, NMS (docs/postprocess.md).
 add_subdirectory(postprocess)
+# The network on the library's CPU operators, from a safetensors file (docs/network.md).
+add_subdirectory(network)
 
 if(benchmark_FOUND)
   add_executable(bench_pillarize pillars/bench_pillarize.cpp)
