@@ -30,3 +30,13 @@ endif()
 # The pillarizer's rounding must be the training reference's: no fused multiply-add.
 target_compile_options(pointpillars_pillars INTERFACE $<$<COMPILE_LANGUAGE:CXX>:-ffp-contract=off>
                                                       $<$<COMPILE_LANGUAGE:CUDA>:--fmad=false>)
+
+# The detector of one frame (pillarize, network, post-process) and the drone-detect tool.
+add_library(pointpillars_detector INTERFACE)
+add_library(pointpillars::detector ALIAS pointpillars_detector)
+target_include_directories(pointpillars_detector INTERFACE ${CMAKE_CURRENT_SOURCE_DIR}/detector/include)
+target_link_libraries(pointpillars_detector INTERFACE pointpillars::network pointpillars::postprocess pointpillars::frames)
+add_executable(drone_detect tools/drone_detect.cpp)
+set_target_properties(drone_detect PROPERTIES OUTPUT_NAME drone-detect)
+target_link_libraries(drone_detect PRIVATE pointpillars::detector)
+target_compile_options(drone_detect PRIVATE -Wall -Wextra)

@@ -149,3 +149,20 @@ add_subdirectory(postprocess)
 
 # The network: weights-file checks and parity of the head outputs with the PyTorch reference.
 add_subdirectory(network)
+
+# drone-detect end to end on the network parity fixture's frames and random model.
+execute_process(COMMAND ${SCATTERCONV_TORCH_PYTHON} -c "import torch, numpy" RESULT_VARIABLE _detect_no_torch
+                OUTPUT_QUIET ERROR_QUIET)
+if(TARGET drone_detect AND NOT _detect_no_torch)
+  set(_detect_work ${CMAKE_CURRENT_BINARY_DIR}/drone_detect_work)
+  file(MAKE_DIRECTORY ${_detect_work})
+  add_executable(test_drone_detect $<TARGET_OBJECTS:pointpillars_las_catch_main> test_drone_detect.cpp)
+  target_link_libraries(test_drone_detect PRIVATE pointpillars::detector Catch2::Catch2)
+  target_compile_options(test_drone_detect PRIVATE ${_las_warnings})
+  target_compile_definitions(test_drone_detect PRIVATE
+    PARITY_DIR="${CMAKE_CURRENT_BINARY_DIR}/network/parity" DETECT_WORK_DIR="${_detect_work}"
+    DRONE_DETECT_EXE="$<TARGET_FILE:drone_detect>")
+  add_dependencies(test_drone_detect drone_detect)
+  add_test(NAME drone_detect COMMAND test_drone_detect "[drone_detect]")
+  set_tests_properties(drone_detect PROPERTIES FIXTURES_REQUIRED network_parity)
+endif()
