@@ -7,6 +7,7 @@
 #include <map>
 #include <random>
 
+#include "pillar_test_frames.hpp"
 #include "pointpillars_drone/pillars/pillarizer.hpp"
 
 using namespace scatterconv::drone;
@@ -23,21 +24,6 @@ uint64_t seed() {
   return s;
 }
 
-// Points in clumps (so pillars overflow) over an area a little larger than the range.
-std::vector<DetectorPoint> random_frame(std::mt19937_64& rng, const PillarConfig& c, int n) {
-  std::uniform_real_distribution<double> ux(c.range[0] - 2, c.range[3] + 2), uy(c.range[1] - 2, c.range[4] + 2),
-      uz(c.range[2] - 1, c.range[5] + 1), u01(0, 1);
-  std::normal_distribution<double> g(0, 0.05);
-  std::vector<DetectorPoint> pts;
-  while (int(pts.size()) < n) {
-    const double cx = ux(rng), cy = uy(rng), cz = uz(rng);
-    const int clump = 1 + int(u01(rng) * 150);
-    for (int k = 0; k < clump && int(pts.size()) < n; ++k)
-      pts.push_back({float(cx + g(rng)), float(cy + g(rng)), float(cz + g(rng)), float(u01(rng) * 255), 0.0});
-  }
-  if (n > 3) pts[size_t(n / 2)].x = NAN;  // not finite: out of range
-  return pts;
-}
 
 struct RefPillar {
   int order;
@@ -135,7 +121,7 @@ TEST_CASE("pillarization matches the per-point reference, limits counted", "[pil
     c.intensity_scale = 1.0 / 255;
     INFO("trial " << trial << " seed " << seed() << " max points " << c.max_points_per_pillar << " max pillars "
                   << c.max_pillars);
-    check_against_reference(c, random_frame(rng, c, 200 + int(rng() % 20000)));
+    check_against_reference(c, testing::clumped_frame(rng, c, 200 + int(rng() % 20000)));
   }
 }
 
@@ -143,7 +129,7 @@ TEST_CASE("an empty frame gives no pillars and the output is reused cleanly", "[
   Pillarizer pz{PillarConfig{}};
   Pillars out;
   std::mt19937_64 rng(seed() + 1);
-  const auto pts = random_frame(rng, PillarConfig{}, 5000);
+  const auto pts = testing::clumped_frame(rng, PillarConfig{}, 5000);
   pz.run(pts.data(), int64_t(pts.size()), out);
   REQUIRE(out.num_pillars() > 0);
   pz.run(nullptr, 0, out);

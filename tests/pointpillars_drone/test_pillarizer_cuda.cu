@@ -7,6 +7,7 @@
 #include <iostream>
 #include <random>
 
+#include "pillar_test_frames.hpp"
 #include "pointpillars_drone/pillars/pillarizer.hpp"
 #include "pointpillars_drone/pillars/pillarizer_cuda.cuh"
 
@@ -16,19 +17,6 @@ namespace {
 
 uint64_t g_seed = 0;
 
-std::vector<DetectorPoint> clumps(std::mt19937_64& rng, const PillarConfig& c, int n) {
-  std::uniform_real_distribution<double> ux(c.range[0] - 2, c.range[3] + 2), uy(c.range[1] - 2, c.range[4] + 2),
-      uz(c.range[2] - 1, c.range[5] + 1), u01(0, 1);
-  std::normal_distribution<double> g(0, 0.05);
-  std::vector<DetectorPoint> pts;
-  while (int(pts.size()) < n) {
-    const double cx = ux(rng), cy = uy(rng), cz = uz(rng);
-    const int clump = 1 + int(u01(rng) * 150);
-    for (int k = 0; k < clump && int(pts.size()) < n; ++k)
-      pts.push_back({float(cx + g(rng)), float(cy + g(rng)), float(cz + g(rng)), float(u01(rng) * 255), 0.0});
-  }
-  return pts;
-}
 
 }  // namespace
 
@@ -43,7 +31,7 @@ TEST_CASE("CUDA pillarizer equals the CPU pillarizer") {
     const int n = trial == 0 ? 0 : int(rng() % 60000);
     INFO("trial " << trial << " seed " << g_seed << " points " << n << " max points " << c.max_points_per_pillar
                   << " max pillars " << c.max_pillars);
-    const auto pts = clumps(rng, c, n);
+    const auto pts = testing::clumped_frame(rng, c, n);
     Pillars cpu_out, gpu_out;
     Pillarizer(c).run(pts.data(), int64_t(pts.size()), cpu_out);
     gpu::PillarizerCuda pillarizer_gpu(c);
