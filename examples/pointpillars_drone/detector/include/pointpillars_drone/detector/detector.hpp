@@ -57,6 +57,8 @@ class Detector {
         post_(postprocess_config(network_.config())) {}
 
   const NetworkConfig& config() const { return network_.config(); }
+  const Network& network() const { return network_; }
+  const NetworkLayers& layers() const { return network_.layers(); }
   PostprocessConfig& postprocess() { return post_; }
 
   // Points in the detector frame -> detections; the pillarizer's counts of lost points are in
