@@ -21,6 +21,8 @@ target_link_libraries(pointpillars_pillars INTERFACE pointpillars::frames)
 add_subdirectory(postprocess)
 # The network on the library's CPU operators, from a safetensors file (docs/network.md).
 add_subdirectory(network)
+# drone-eval: precision, recall, F1 at 3D IoU >= 0.3 over labelled frames (docs/evaluation.md).
+add_subdirectory(eval)
 
 if(benchmark_FOUND)
   add_executable(bench_pillarize pillars/bench_pillarize.cpp)

@@ -147,6 +147,9 @@ add_subdirectory(train)
 # Post-processing (anchors, decode, IoU, NMS) and its parity with the PyTorch reference.
 add_subdirectory(postprocess)
 
+# The evaluation tool.
+add_subdirectory(eval)
+
 # The network: weights-file checks and parity of the head outputs with the PyTorch reference.
 add_subdirectory(network)
 

@@ -12,13 +12,24 @@ if(NOT TARGET pointpillars::eval)
                    ${CMAKE_CURRENT_BINARY_DIR}/eval_lib)
 endif()
 
+if(NOT TARGET nlohmann_json::nlohmann_json)
+  find_package(nlohmann_json 3 REQUIRED)
+endif()
+
 set(_eval_warnings "")
 if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
   set(_eval_warnings -Wall -Wextra)
 endif()
 
+# Catch2's main, compiled once for both executables. GCC 12 with -fsanitize=address warns
+# (-Wmaybe-uninitialized, a known false positive in libstdc++'s std::regex that Catch2's main
+# uses); as in tests/pointpillars_drone/CMakeLists.txt, that warning is off for this file only.
 add_library(pointpillars_eval_catch_main OBJECT test_main.cpp)
 target_link_libraries(pointpillars_eval_catch_main PUBLIC Catch2::Catch2)
+target_compile_options(pointpillars_eval_catch_main PRIVATE ${_eval_warnings})
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+  target_compile_options(pointpillars_eval_catch_main PRIVATE -Wno-maybe-uninitialized)
+endif()
 
 add_executable(test_pointpillars_eval $<TARGET_OBJECTS:pointpillars_eval_catch_main> test_eval.cpp)
 target_link_libraries(test_pointpillars_eval PRIVATE pointpillars::eval Catch2::Catch2)
