@@ -53,3 +53,14 @@ TEST_CASE("sparse_concat of random maps equals concatenating their dense forms")
   std::vector<uint8_t> ma = testing::active_mask(a), mb = testing::active_mask(b), mc = testing::active_mask(c);
   for (size_t i = 0; i < mc.size(); ++i) REQUIRE(mc[i] == (ma[i] | mb[i]));
 }
+
+TEST_CASE("sparse_concat_into hands out the union's site index") {
+  testing::Rng rng(testing::test_seed() + 9);
+  const auto a = testing::random_sparse<float>(rng, 1, 13, 9, 2, 0.3);
+  const auto b = testing::random_sparse<float>(rng, 1, 13, 9, 3, 0.3);
+  SparseTensor<float> out;
+  SiteIndex index;
+  sparse_concat_into<float>({&a, &b}, out, &index);
+  REQUIRE(index.matches(out));
+  REQUIRE(out.coords == sparse_concat(a, b).coords);
+}

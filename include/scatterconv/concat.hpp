@@ -12,9 +12,11 @@
 namespace scatterconv {
 
 // out is overwritten, its buffers reused. The union is found as the operators find their output
-// sites: mark every input site in a SiteIndex and take the prefix sum.
+// sites: mark every input site in a SiteIndex and take the prefix sum. out_index, when given,
+// receives that index (the layer after a concat, e.g. a head, needs it) and its grid is reused.
 template <class T>
-void sparse_concat_into(const std::vector<const SparseTensor<T>*>& inputs, SparseTensor<T>& out) {
+void sparse_concat_into(const std::vector<const SparseTensor<T>*>& inputs, SparseTensor<T>& out,
+                        SiteIndex* out_index = nullptr) {
   constexpr const char* op = "sparse_concat";
   if (inputs.empty()) detail::fail(op, "inputs is empty");
   for (size_t i = 0; i < inputs.size(); ++i) {
@@ -33,7 +35,8 @@ void sparse_concat_into(const std::vector<const SparseTensor<T>*>& inputs, Spars
   out.width = inputs[0]->width;
   out.channels = 0;
   for (const auto* t : inputs) out.channels += t->channels;
-  SiteIndex index;
+  SiteIndex local_index;
+  SiteIndex& index = out_index ? *out_index : local_index;
   index.reset(out.batch, out.height, out.width);
   for (const auto* t : inputs)
     for (int64_t r = 0; r < t->num_sites(); ++r)

@@ -299,8 +299,7 @@ class Network {
     }
     cat_inputs_.clear();
     for (const auto& u : ups_) cat_inputs_.push_back(&u);
-    sparse_concat_into(cat_inputs_, cat_);
-    head_index_.assign(cat_.batch, cat_.height, cat_.width, cat_.coords);
+    sparse_concat_into(cat_inputs_, cat_, &head_index_);
     const ConvLayer& h = layers_.head;
     cpu::submanifold_conv2d_into(cat_, head_index_, h.weight.data(), h.bias.data(), h.out_channels, h.params,
                                  h.relu, head_, &ws_);
