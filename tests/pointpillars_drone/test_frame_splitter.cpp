@@ -49,6 +49,15 @@ TEST_CASE("a gap in time skips window indices, or emits empty frames on request"
   REQUIRE(g.size() == 3);
   REQUIRE(g[1].points.empty());
   REQUIRE(g[2].index == 2);
+  // A gap after a window other than 0: every index once, in order (windows 0, 1, 4 get points).
+  FrameSplitter c(o);
+  const auto h = split(c, {5.0, 5.25, 5.9});
+  REQUIRE(h.size() == 5);
+  for (std::size_t i = 0; i < h.size(); ++i) REQUIRE(h[i].index == int64_t(i));
+  REQUIRE(h[1].points.size() == 1);
+  REQUIRE(h[2].points.empty());
+  REQUIRE(h[3].points.empty());
+  REQUIRE(h[4].points.size() == 1);
 }
 
 TEST_CASE("time going backwards is counted and kept in order, or is an error", "[frames]") {

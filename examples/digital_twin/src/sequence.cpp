@@ -27,8 +27,7 @@ SequenceSimulator::SequenceSimulator(const Scenario& sc, const std::string& mesh
   if (sc.scene.kind == "las") {
     scatterconv::drone::FrameSplitter::Options opt;
     opt.window_s = sc.sensor.frame_s;
-    // Frames are placed by their window index (windows without points stay empty): the
-    // splitter's emit_empty option re-emits earlier windows after a gap (reported upstream).
+    // Frames are placed by their window index; windows without points stay empty.
     opt.emit_empty = false;
     const std::int64_t want = sc.frames();
     try {

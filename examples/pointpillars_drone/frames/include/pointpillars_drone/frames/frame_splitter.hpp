@@ -91,9 +91,10 @@ class FrameSplitter {
       ++current_.late_points;
       ++stats_.late_points;
     } else if (k > current_.index) {
+      const int64_t last = current_.index;  // close() resets current_
       close(on_frame);
       if (opt_.emit_empty)
-        for (int64_t e = current_.index + 1; e < k; ++e) {
+        for (int64_t e = last + 1; e < k; ++e) {
           open(e);
           close(on_frame);
         }
