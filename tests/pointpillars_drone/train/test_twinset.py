@@ -315,3 +315,34 @@ def test_bad_twinsets_are_named_errors(fake_dir, tmp_path, case):
     with pytest.raises(TwinsetError, match=expect) as e:
         Twinset(d)
     assert ("instances" in str(e.value)) or ("backgrounds" in str(e.value))
+
+
+@pytest.mark.parametrize("balance", [0.0, 0.5, 1.0])
+def test_layer_balance_draw_probabilities(ts, balance):
+    """The first instance a plan draws (count 1 takes it whatever it overlaps) follows
+    (1 - b) / n + b / (L * n_layer): checked per layer against that formula over 4,000 seeded draws
+    (4 sigma of the binomial), so b = 1 gives every present layer the same share."""
+    seed = int(np.random.SeedSequence().entropy % (2 ** 31))
+    print(f"seed {seed}")
+    rng = np.random.default_rng(seed)
+    cand = np.nonzero(ts.returns >= 1)[0]
+    b = 0
+    eligible = cand[ts.inst_phase[cand] == ts.bg_phase[b]]
+    if ts.sensor_height is not None:
+        eligible = eligible[ts.box[eligible, 2] - 0.5 * ts.box[eligible, 5] > -ts.sensor_height[b]]
+    layers = ts.instance_layers()
+    lay = layers[eligible]
+    present, per = np.unique(lay, return_counts=True)
+    if present.size < 2:
+        pytest.skip(f"background {b}'s phase has instances in {present.size} layer(s) only")
+    expect = {int(l): (1 - balance) * n / eligible.size + balance / present.size for l, n in zip(present, per)}
+    draws = 4000
+    got = np.zeros(int(layers.max()) + 1)
+    for _ in range(draws):
+        first = ts.plan(rng, b, cand, 1, layer_balance=balance)
+        got[layers[first[0]]] += 1
+    for l, p in expect.items():
+        sigma = math.sqrt(draws * p * (1 - p))
+        assert abs(got[l] - draws * p) <= 4 * sigma + 1, (l, got[l], draws * p)
+    assert got.sum() == draws
+

@@ -143,6 +143,11 @@ class DataConfig:
     # twin keeps far, sparse poses (its --min-hits 1): with 10 here they are not inserted,
     # since they could only be hard cases; occlusion still makes some inserted drones hard.
     instance_min_returns: int = 10
+    # Share of each frame's draws that is balanced over altitude layers (0: every eligible
+    # instance equally likely, as before; 1: every layer equally likely, then an instance of
+    # it). The pattern puts most instances with >= 10 returns in the middle layers (z ~ 0, near
+    # its axis); a model trained on that draw puts every drone there (docs/model.md).
+    layer_balance: float = 0.0
     val_frames: int = 0  # 0: one per validation background (synthetic source: no validation)
 
 
@@ -266,6 +271,8 @@ class Config:
             raise ValueError(f"data.drones_per_frame {d.drones_per_frame} must be [min, max] with 0 <= min <= max")
         if not 0.0 <= d.empty_fraction <= 1.0 or not 0.0 <= d.val_fraction < 1.0:
             raise ValueError("data.empty_fraction must be in [0, 1] and data.val_fraction in [0, 1)")
+        if not 0.0 <= d.layer_balance <= 1.0:
+            raise ValueError(f"data.layer_balance {d.layer_balance} must be in [0, 1]")
         if d.min_points < 0 or d.euclid_pool < 1 or d.val_frames < 0 or d.instance_min_returns < 0:
             raise ValueError("data.min_points, val_frames, instance_min_returns >= 0 and data.euclid_pool >= 1 required")
         t = self.train

@@ -660,7 +660,7 @@ def build_config(args) -> Config:
                               ("seed", "train", "seed"), ("patience", "train", "early_stop_patience"),
                               ("val_every", "train", "val_every"), ("mode", "data", "mode"),
                               ("val_fraction", "data", "val_fraction"), ("val_frames", "data", "val_frames"),
-                              ("split_by", "data", "split_by"),
+                              ("split_by", "data", "split_by"), ("layer_balance", "data", "layer_balance"),
                               ("min_points", "data", "min_points"), ("intensity_scale", "pillars", "intensity_scale")):
         v = getattr(args, arg)
         if v is not None:
@@ -688,6 +688,9 @@ def main(argv: List[str] = None) -> int:
     ap.add_argument("--split-by", choices=["sequence", "scene"],
                     help="validation = the tail of every scene name's backgrounds (sequence, default) or whole scene names")
     ap.add_argument("--val-frames", type=int, help="validation frames (0: one per validation background)")
+    ap.add_argument("--layer-balance", type=float, metavar="B",
+                    help="share of the drone draws balanced over altitude layers, 0..1 (default 0: uniform "
+                         "over instances)")
     ap.add_argument("--min-points", type=int, help="drones with fewer returns are hard cases (default 10)")
     ap.add_argument("--patience", type=int, help="early stopping: validated epochs without a better F1 (0: off)")
     ap.add_argument("--val-every", type=int, help="epochs between validations")

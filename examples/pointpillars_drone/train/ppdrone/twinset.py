@@ -234,9 +234,26 @@ class Twinset:
         z = abs(float(a[2]) - float(b[2])) < 0.5 * (float(a[5]) + float(b[5]))
         return bev and z
 
-    def plan(self, rng: np.random.Generator, background: int, candidates: np.ndarray, count: int) -> List[int]:
+    def instance_layers(self) -> np.ndarray:
+        """(N,) altitude layer of each instance's box centre: the writer's metadata "layers"
+        ({"count", "height_m", "z_min_m"}) where present, else 1 m bins from z = -10.5 m."""
+        count, height, z_min = 21, 1.0, -10.5
+        if "layers" in self.meta_instances:
+            try:
+                m = json.loads(self.meta_instances["layers"])
+                count, height, z_min = int(m["count"]), float(m["height_m"]), float(m["z_min_m"])
+            except (json.JSONDecodeError, KeyError, TypeError, ValueError) as e:
+                raise TwinsetError(f"{self.directory}/instances.safetensors: metadata layers is not "
+                                   f"{{count, height_m, z_min_m}} ({e})") from None
+        z = self.box[:, 2].astype(np.float64)
+        return np.clip(np.floor((z - z_min) / height), 0, max(count - 1, 0)).astype(np.int64)
+
+    def plan(self, rng: np.random.Generator, background: int, candidates: np.ndarray, count: int,
+             layer_balance: float = 0.0) -> List[int]:
         """Up to `count` instances from candidates with the background's phase, pairwise
-        non-overlapping, in the order drawn."""
+        non-overlapping, in the order drawn. layer_balance in (0, 1]: draw without replacement
+        with probability (1 - b) / n + b / (L * n_layer) per instance (L layers present among the
+        candidates, n_layer of them in the instance's layer) instead of uniformly."""
         ph = self.bg_phase[background]
         cand = candidates[self.inst_phase[candidates] == ph]
         if self.sensor_height is not None:
@@ -245,7 +262,16 @@ class Twinset:
         chosen: List[int] = []
         if count <= 0 or cand.size == 0:
             return chosen
-        for i in rng.permutation(cand)[: 8 * count + 8]:
+        if layer_balance > 0:
+            if getattr(self, "_layers", None) is None:
+                self._layers = self.instance_layers()
+            lay = self._layers[cand]
+            _, inv, per = np.unique(lay, return_inverse=True, return_counts=True)
+            p = (1.0 - layer_balance) / cand.size + layer_balance / (per.size * per[inv])
+            order = rng.choice(cand, size=min(cand.size, 8 * count + 8), replace=False, p=p / p.sum())
+        else:
+            order = rng.permutation(cand)[: 8 * count + 8]
+        for i in order:
             if all(not self.boxes_overlap(self.box[i], self.box[j]) for j in chosen):
                 chosen.append(int(i))
                 if len(chosen) == count:
@@ -358,7 +384,7 @@ class TwinsetFrames:
         b = int(self.backgrounds[index % self.backgrounds.size])
         lo, hi = self.cfg.drones_per_frame
         count = 0 if rng.random() < self.cfg.empty_fraction else int(rng.integers(lo, hi + 1))
-        chosen = self.ts.plan(rng, b, self.instances, count)
+        chosen = self.ts.plan(rng, b, self.instances, count, self.cfg.layer_balance if self.split_name == "train" else 0.0)
         if self.mode == "euclidean" and self.split_name == "train":
             if self.pool.size == 0:
                 raise TwinsetError(f"{self.ts.directory}: no instance with >= {self.cfg.min_points} returns "
