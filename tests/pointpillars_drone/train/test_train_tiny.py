@@ -156,3 +156,38 @@ def test_cli_options_and_fp16_export(tmp_path, twinset):
     assert os.path.getsize(f16) < 0.6 * os.path.getsize(f32)
     for k in t32:
         assert abs(t16[k].astype("float64") - t32[k]).max() <= 1e-3 * max(1.0, abs(t32[k]).max()), k
+
+
+def test_threshold_sweep_equals_one_validation_per_threshold(twinset):
+    """validate(thresholds=...) post-processes once at the lowest threshold; each threshold's
+    counts must equal a separate validation with post.score_threshold set to it. The head's
+    focal prior is replaced by random cls weights (bias 0) so that an untrained model's scores
+    spread over the thresholds, site by site."""
+    from ppdrone.model import PointPillarsDrone
+    from ppdrone.train import Dist, make_datasets, validate
+    cfg = twinset_cfg(twinset)
+    torch.manual_seed(3)
+    model = PointPillarsDrone(cfg)
+    with torch.no_grad():
+        model.head.cls.bias.zero_()
+        model.head.cls.weight.normal_(0.0, 0.5)
+    _, val, _ = make_datasets(cfg, None)
+    val.with_targets = False
+    ctx = Dist()
+    ts = [0.45, 0.5, 0.55]
+    swept = validate(model, val, cfg, torch.device("cpu"), ctx, 2, thresholds=ts)
+    assert set(swept["by_threshold"]) == {"0.3", "0.45", "0.5", "0.55"}
+    dets = []
+    for t in [0.3] + ts:
+        c = twinset_cfg(twinset)
+        c.post.score_threshold = t
+        one = validate(model, val, c, torch.device("cpu"), ctx, 2)
+        got = swept["by_threshold"][f"{t:g}"]
+        for k in ("tp", "fp", "fn", "hard", "ignored", "frames"):
+            assert got[k] == one[k], (t, k, got[k], one[k])
+        dets.append(one["tp"] + one["fp"])
+    print("detections per threshold", dets)
+    assert dets[0] > dets[-1] > 0  # the thresholds do cut detections, and leave some
+    f1 = {t: (swept["by_threshold"][f"{t:g}"]["f1"] or -1.0) for t in [0.3] + ts}
+    assert f1[swept["best_threshold"]] == max(f1.values())
+    assert {k: swept[k] for k in ("tp", "fp", "fn")} == {k: swept["by_threshold"]["0.3"][k] for k in ("tp", "fp", "fn")}

@@ -114,6 +114,10 @@ class TrainConfig:
     # stop after this many validated epochs without a better F1 (0: never stop early).
     early_stop_patience: int = 10
     eval_iou: float = 0.3
+    # Operating point: when non-empty, validation also scores these score thresholds; the best
+    # epoch is chosen by the best F1 over them, and its checkpoint's (and export's)
+    # post.score_threshold becomes the threshold that gave it. Empty: post.score_threshold only.
+    tune_thresholds: List[float] = field(default_factory=list)
     val_every: int = 1  # epochs between validations (the last epoch is always validated)
 
 
@@ -278,6 +282,8 @@ class Config:
         t = self.train
         if t.batch_size < 1 or t.epochs < 1 or t.early_stop_patience < 0 or t.val_every < 1:
             raise ValueError("train.batch_size, epochs, val_every >= 1 and early_stop_patience >= 0 required")
+        if any(not 0.0 < float(x) < 1.0 for x in t.tune_thresholds):
+            raise ValueError(f"train.tune_thresholds {t.tune_thresholds} must lie in (0, 1)")
         if not 0.0 < t.eval_iou <= 1.0:
             raise ValueError(f"train.eval_iou {t.eval_iou} must be in (0, 1]")
         if self.format != FORMAT_NAME:

@@ -34,7 +34,7 @@ import random
 import sys
 import time
 from dataclasses import dataclass
-from typing import Dict, List, Optional
+from typing import Dict, List, Optional, Sequence
 
 import numpy as np
 import torch
@@ -321,16 +321,28 @@ class CachedItems:
         return self.items[i]
 
 
-def validate(model: PointPillarsDrone, ds, cfg: Config, device, ctx: Dist, batch_size: int, amp: bool = False) -> Dict:
+def validate(model: PointPillarsDrone, ds, cfg: Config, device, ctx: Dist, batch_size: int, amp: bool = False,
+             thresholds: Sequence[float] = ()) -> Dict:
     """P/R/F1 at 3D IoU >= train.eval_iou over the validation frames (this rank's share:
     frames rank, rank + world, ...; counts summed over ranks). amp: the forward pass under
-    bfloat16 autocast (as trained with --amp); post-processing in float32."""
+    bfloat16 autocast (as trained with --amp); post-processing in float32.
+
+    thresholds: also score these score thresholds; the result then has "by_threshold"
+    ({"0.15": counts and P/R/F1, ...}) and "best_threshold" (highest F1, the lower threshold on a
+    tie). One post-processing pass at the lowest threshold serves all: greedy NMS keeps a box
+    whatever lower-scored boxes exist, so its detections with score >= t are those of a pass at
+    t (exact while post.max_detections is not reached at the lowest threshold)."""
     from .anchors import make_anchors
     from .metrics import match_frame, summarize
     from .nms import postprocess
     anchors = make_anchors(cfg, dtype=torch.float32, device=device)
     mine = list(range(ctx.rank, len(ds), ctx.world))
-    counts = {k: 0 for k in EVAL_KEYS}
+    ts = sorted({float(cfg.post.score_threshold)} | {float(t) for t in thresholds})
+    counts = {t: {k: 0 for k in EVAL_KEYS} for t in ts}
+    pcfg = cfg
+    if ts[0] < cfg.post.score_threshold:
+        pcfg = Config.from_json(cfg.to_json())
+        pcfg.post.score_threshold = ts[0]
     was_training = model.training
     model.eval()
     with torch.no_grad():
@@ -341,18 +353,27 @@ def validate(model: PointPillarsDrone, ds, cfg: Config, device, ctx: Dist, batch
                 out = model(b["features"], b["num_points"], b["coords"], b["batch_size"])
             if amp:
                 out = float_outputs(out)
-            dets = postprocess(cfg, out, anchors, b["batch_size"])
+            dets = postprocess(pcfg, out, anchors, b["batch_size"])
             for f, d in enumerate(dets):
-                c = match_frame(d[:, :7], d[:, 7], batch["boxes"][f], batch["gt_points"][f],
-                                cfg.train.eval_iou, cfg.data.min_points)
-                for key in EVAL_KEYS:
-                    counts[key] += c[key]
+                for t in ts:
+                    dt = d[d[:, 7] >= t] if t > ts[0] else d
+                    c = match_frame(dt[:, :7], dt[:, 7], batch["boxes"][f], batch["gt_points"][f],
+                                    cfg.train.eval_iou, cfg.data.min_points)
+                    for key in EVAL_KEYS:
+                        counts[t][key] += c[key]
     model.train(was_training)
-    total = ctx.all_sum([float(counts[k]) for k in EVAL_KEYS] + [float(len(mine))])
-    counts = {k: int(v) for k, v in zip(EVAL_KEYS, total[:-1])}
-    counts["frames"] = int(total[-1])
-    counts.update(summarize(counts))
-    return counts
+    per = {}
+    for t in ts:
+        total = ctx.all_sum([float(counts[t][k]) for k in EVAL_KEYS] + [float(len(mine))])
+        ct = {k: int(v) for k, v in zip(EVAL_KEYS, total[:-1])}
+        ct["frames"] = int(total[-1])
+        ct.update(summarize(ct))
+        per[t] = ct
+    result = dict(per[float(cfg.post.score_threshold)])
+    if thresholds:
+        result["by_threshold"] = {f"{t:g}": per[t] for t in ts}
+        result["best_threshold"] = max(ts, key=lambda t: (per[t]["f1"] if per[t]["f1"] is not None else -1.0, -t))
+    return result
 
 
 # ---- checkpoints --------------------------------------------------------------------------
@@ -592,16 +613,26 @@ def run(cfg: Config, out_dir: str, device: str = "cpu", num_frames: Optional[int
                     checkpoint(epoch, steps_per_epoch)  # resume validates this epoch first
                     break
                 t0 = time.time()
-                val = validate(model, val_ds, cfg, dev, ctx, bs, **({"amp": True} if amp else {}))
+                val = validate(model, val_ds, cfg, dev, ctx, bs, **({"amp": True} if amp else {}),
+                               thresholds=tc.tune_thresholds)
                 last_val_s = time.time() - t0
-                f1 = val["f1"] if val["f1"] is not None else -1.0
+                sel = val["by_threshold"][f"{val['best_threshold']:g}"] if tc.tune_thresholds else val
+                f1 = sel["f1"] if sel["f1"] is not None else -1.0
                 if best["f1"] is None or f1 > best["f1"]:
                     best.update({"f1": f1, "epoch": epoch, "epochs_since_best": 0, "val": val})
                     if ctx.main:
-                        _atomic_save({"model": model.state_dict(), "config": cfg.to_json(), "epoch": epoch,
+                        best_cfg = cfg
+                        if tc.tune_thresholds:  # the best epoch's operating point travels with it
+                            best_cfg = Config.from_json(cfg.to_json())
+                            best_cfg.post.score_threshold = float(val["best_threshold"])
+                        _atomic_save({"model": model.state_dict(), "config": best_cfg.to_json(), "epoch": epoch,
                                       "iteration": iteration, "val": val}, best_path)
-                        export_model(model, os.path.join(out_dir, "model_best.safetensors"),
-                                     extra_metadata={"epoch": str(epoch), "val": json.dumps(val)})
+                        saved_cfg, model.cfg = model.cfg, best_cfg
+                        try:
+                            export_model(model, os.path.join(out_dir, "model_best.safetensors"),
+                                         extra_metadata={"epoch": str(epoch), "val": json.dumps(val)})
+                        finally:
+                            model.cfg = saved_cfg
                 else:
                     best["epochs_since_best"] += 1
             erec = {"epoch": epoch, "iterations": iteration, "steps": len(epoch_recs),
@@ -618,8 +649,14 @@ def run(cfg: Config, out_dir: str, device: str = "cpu", num_frames: Optional[int
                 epochs_file.write(json.dumps(erec) + "\n")
                 epochs_file.flush()
                 if val:
+                    tuned = ""
+                    if tc.tune_thresholds:
+                        bt = val["best_threshold"]
+                        v2 = val["by_threshold"][f"{bt:g}"]
+                        tuned = (f"; at threshold {bt:g}: P {v2['precision']} R {v2['recall']} F1 {v2['f1']} "
+                                 f"(tp {v2['tp']} fp {v2['fp']} fn {v2['fn']})")
                     log(f"epoch {epoch} val P {val['precision']} R {val['recall']} F1 {val['f1']} "
-                        f"(tp {val['tp']} fp {val['fp']} fn {val['fn']} hard {val['hard']}) best {best['f1']} "
+                        f"(tp {val['tp']} fp {val['fp']} fn {val['fn']} hard {val['hard']}){tuned} best {best['f1']} "
                         f"@ {best['epoch']}")
             epoch, start_step = epoch + 1, 0
             if val is not None and tc.early_stop_patience and best["epochs_since_best"] >= tc.early_stop_patience:
@@ -661,6 +698,7 @@ def build_config(args) -> Config:
                               ("val_every", "train", "val_every"), ("mode", "data", "mode"),
                               ("val_fraction", "data", "val_fraction"), ("val_frames", "data", "val_frames"),
                               ("split_by", "data", "split_by"), ("layer_balance", "data", "layer_balance"),
+                              ("tune_thresholds", "train", "tune_thresholds"),
                               ("min_points", "data", "min_points"), ("intensity_scale", "pillars", "intensity_scale")):
         v = getattr(args, arg)
         if v is not None:
@@ -695,6 +733,9 @@ def main(argv: List[str] = None) -> int:
     ap.add_argument("--patience", type=int, help="early stopping: validated epochs without a better F1 (0: off)")
     ap.add_argument("--val-every", type=int, help="epochs between validations")
     ap.add_argument("--lr", type=float)
+    ap.add_argument("--tune-thresholds", type=float, nargs="+", metavar="T",
+                    help="also validate at these score thresholds; the best epoch is chosen by the best F1 over "
+                         "them and exported with that post.score_threshold (train.tune_thresholds)")
     ap.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu",
                     help="cpu, cuda (under torchrun: cuda:LOCAL_RANK) or cuda:N")
     ap.add_argument("--out", required=True)
