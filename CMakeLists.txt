@@ -9,8 +9,11 @@ else()
   set(SCATTERCONV_TOP_LEVEL OFF)
 endif()
 option(SCATTERCONV_BUILD_TESTS "Build the Catch2 tests" ${SCATTERCONV_TOP_LEVEL})
-option(SCATTERCONV_BUILD_BENCHMARKS "Build the Google Benchmark binaries" ${SCATTERCONV_TOP_LEVEL})
+option(SCATTERCONV_BUILD_BENCHMARKS "Build the Google Benchmark binaries (bench/ and the examples' bench_*)"
+       ${SCATTERCONV_TOP_LEVEL})
 option(SCATTERCONV_BUILD_EXAMPLES "Build the example programs" ${SCATTERCONV_TOP_LEVEL})
+# OFF in the sanitizer run of scripts/test.sh: a program that no test runs gains nothing there.
+option(SCATTERCONV_BUILD_UNTESTED_PROGRAMS "Build the example programs that no test runs (sparse-image-demo)" ON)
 option(SCATTERCONV_USE_OPENMP "Link OpenMP into scatterconv::scatterconv when found" ON)
 option(SCATTERCONV_SANITIZE "Build tests and examples with AddressSanitizer and UBSan" OFF)
 option(SCATTERCONV_ENABLE_CUDA "Build the CUDA backend (scatterconv::cuda) when nvcc is found" ON)

@@ -33,6 +33,8 @@
 #   EVAL_DEVICES   detector runs, space separated, of cpu, cuda-fp32, cuda-fp16 (default: cpu,
 #                  plus cuda-fp32 cuda-fp16 when nvidia-smi sees a GPU and drone-detect has a
 #                  CUDA backend)
+#   EVAL_DETECT_ARGS  more drone-detect options for every run (space separated), e.g.
+#                  "--refine-altitude"; recorded in the report
 #   EVAL_PLOTS     1 (default) draws the PNGs, 0 skips them (a machine without matplotlib)
 #   EVAL_DEPS      1 (default) runs scripts/install_deps.sh first, 0 skips it
 # Interpreter: the python3 first on PATH for the helper scripts (model_eval/*.py: standard
@@ -148,7 +150,8 @@ for dev in $devices; do
   t0=$(date +%s.%N)
   specs=()
   for n in "${names[@]}"; do
-    if ! "$detect" --weights "$weights" "${args[@]}" --timing --output "$rd/det/$n.jsonl" \
+    # shellcheck disable=SC2086
+    if ! "$detect" --weights "$weights" "${args[@]}" ${EVAL_DETECT_ARGS:-} --timing --output "$rd/det/$n.jsonl" \
         "$data/test/$n.las" 2> "$rd/det/$n.log"; then
       tail -5 "$rd/det/$n.log" >&2
       # A GPU that nvidia-smi sees but this build cannot use (no CUDA backend): the CPU run

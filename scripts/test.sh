@@ -14,11 +14,13 @@ cmake --build build/release -j"$jobs"
 
 echo "== ASan + UBSan build and tests"
 cmake -S . -B build/sanitize -DCMAKE_BUILD_TYPE=RelWithDebInfo -DSCATTERCONV_SANITIZE=ON \
-      -DSCATTERCONV_ENABLE_CUDA=OFF -DSCATTERCONV_BUILD_BENCHMARKS=OFF
+      -DSCATTERCONV_ENABLE_CUDA=OFF -DSCATTERCONV_BUILD_BENCHMARKS=OFF -DSCATTERCONV_BUILD_UNTESTED_PROGRAMS=OFF
 cmake --build build/sanitize -j"$jobs"
 # halt_on_error makes a sanitizer report fail the test that triggered it.
 export ASAN_OPTIONS=halt_on_error=1:detect_leaks=1 UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1
-(cd build/sanitize && ctest --output-on-failure -j"$jobs" -LE packaging)
+# Not run again here: packaging (the consumer projects, checked by the release run) and
+# python_only (the training reference's pytest suites, which run no C++ of this build).
+(cd build/sanitize && ctest --output-on-failure -j"$jobs" -LE 'packaging|python_only')
 echo "== fuzzing the LAS reader (libFuzzer + ASan/UBSan, 60 s)"
 bash tests/pointpillars_drone/run_fuzz.sh "${SCATTERCONV_FUZZ_SECONDS:-60}" build/fuzz
 echo "== all tests passed"

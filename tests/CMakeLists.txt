@@ -8,6 +8,8 @@ function(scatterconv_test name)
   add_test(NAME ${name} COMMAND ${name})
 endfunction()
 
+# Catch2's main, compiled once for every test executable of the project (the subfolders link
+# it too): under ASan one compile of it takes minutes on the CI machine.
 add_library(scatterconv_catch_main OBJECT catch_main.cpp)
 target_link_libraries(scatterconv_catch_main PUBLIC Catch2::Catch2)
 

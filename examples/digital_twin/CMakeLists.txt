@@ -58,7 +58,7 @@ set_target_properties(drone_twin PROPERTIES OUTPUT_NAME drone-twin)
 target_link_libraries(drone_twin PRIVATE digital_twin)
 target_compile_options(drone_twin PRIVATE -Wall -Wextra)
 
-if(benchmark_FOUND)
+if(SCATTERCONV_BUILD_BENCHMARKS AND benchmark_FOUND)
   add_executable(bench_twin bench/bench_twin.cpp)
   target_link_libraries(bench_twin PRIVATE digital_twin benchmark::benchmark)
   target_compile_options(bench_twin PRIVATE -Wall -Wextra)

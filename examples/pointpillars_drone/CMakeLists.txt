@@ -27,7 +27,7 @@ add_subdirectory(eval)
 add_subdirectory(tracking)
 add_subdirectory(alerts)
 
-if(benchmark_FOUND)
+if(SCATTERCONV_BUILD_BENCHMARKS AND benchmark_FOUND)
   add_executable(bench_pillarize pillars/bench_pillarize.cpp)
   target_link_libraries(bench_pillarize PRIVATE pointpillars::pillars scatterconv::scatterconv benchmark::benchmark)
   target_compile_options(bench_pillarize PRIVATE -Wall -Wextra)
@@ -49,10 +49,13 @@ target_compile_definitions(drone_detect PRIVATE
   SCATTERCONV_DRONE_DEFAULT_WEIGHTS="${PROJECT_SOURCE_DIR}/models/ppdrone_drone.safetensors")
 target_link_libraries(drone_detect PRIVATE pointpillars::alerts)  # --tracks, --alert-port, --realtime
 target_compile_options(drone_detect PRIVATE -Wall -Wextra)
-if(benchmark_FOUND)
+if(SCATTERCONV_BUILD_BENCHMARKS AND benchmark_FOUND)
   add_executable(bench_detector bench/bench_detector.cpp)
   target_link_libraries(bench_detector PRIVATE pointpillars::detector benchmark::benchmark)
   target_compile_options(bench_detector PRIVATE -Wall -Wextra)
+  target_compile_definitions(bench_detector PRIVATE
+    SCATTERCONV_DRONE_DEFAULT_WEIGHTS="${PROJECT_SOURCE_DIR}/models/ppdrone_drone.safetensors"
+    SCATTERCONV_DRONE_DEMO_LAS="${PROJECT_SOURCE_DIR}/data/demo/demo_lock_inspection.las")
   if(SCATTERCONV_NATIVE_ARCH)
     target_compile_options(bench_detector PRIVATE -march=native -Wno-maybe-uninitialized)
   endif()

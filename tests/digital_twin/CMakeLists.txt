@@ -7,12 +7,11 @@ if(NOT TARGET digital_twin)
                    ${CMAKE_CURRENT_BINARY_DIR}/digital_twin_library)
 endif()
 
-add_library(twin_catch_main OBJECT catch_main.cpp)
-target_link_libraries(twin_catch_main PUBLIC Catch2::Catch2)
+# Catch2's main: tests/CMakeLists.txt's scatterconv_catch_main, compiled once for all tests.
 
 set(_twin_units sensor mesh trace twinset scene dataset augment)
 foreach(unit ${_twin_units})
-  add_executable(test_twin_${unit} test_${unit}.cpp $<TARGET_OBJECTS:twin_catch_main>)
+  add_executable(test_twin_${unit} test_${unit}.cpp $<TARGET_OBJECTS:scatterconv_catch_main>)
   target_link_libraries(test_twin_${unit} PRIVATE digital_twin Catch2::Catch2)
   target_compile_options(test_twin_${unit} PRIVATE -Wall -Wextra)
   target_compile_definitions(test_twin_${unit} PRIVATE TWIN_SHARED_DATA="${SCATTERCONV_SHARED_DATA_DIR}"
@@ -31,7 +30,7 @@ set_tests_properties(twin_cli PROPERTIES ENVIRONMENT "LSAN_OPTIONS=suppressions=
 # drone-label (examples/pointpillars_drone/labelling) labels it, the test compares with the
 # twin's own sensor-frame points and labels.
 if(TARGET drone_label AND TARGET pointpillars::labelling)
-  add_executable(test_twin_earth_flight test_earth_flight.cpp $<TARGET_OBJECTS:twin_catch_main>)
+  add_executable(test_twin_earth_flight test_earth_flight.cpp $<TARGET_OBJECTS:scatterconv_catch_main>)
   target_link_libraries(test_twin_earth_flight PRIVATE pointpillars::labelling pointpillars::eval pointpillars::las
                                                        Catch2::Catch2)
   target_compile_options(test_twin_earth_flight PRIVATE -Wall -Wextra)

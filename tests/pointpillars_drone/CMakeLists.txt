@@ -1,7 +1,7 @@
 # Tests of the PointPillars drone example's LAS reader/writer and las-info.
 #
 # Targets:  test_pointpillars_las and test_las_info (Catch2, main in the object library
-#           pointpillars_las_catch_main), las_peer_tool (helper of the laspy check),
+#           scatterconv_catch_main of tests/CMakeLists.txt), las_peer_tool (helper of the laspy check),
 #           fuzz_las_reader (libFuzzer, only with SCATTERCONV_BUILD_FUZZERS=ON and clang).
 # Tests:    las_reader, las_formats, las_writer, las_bad_input, las_fuzz_corpus, las_info,
 #           las_laspy_peer_check (skipped, exit 77, when laspy is not importable),
@@ -31,18 +31,11 @@ if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
   set(_las_warnings -Wall -Wextra)
 endif()
 
-# Catch2's main, compiled once for both test executables. GCC 12 with -fsanitize=address
-# warns (-Wmaybe-uninitialized, a known false positive) inside the std::regex that Catch2's
-# implementation uses; the warning is about libstdc++, not our code.
-add_library(pointpillars_las_catch_main OBJECT test_las_main.cpp)
-target_link_libraries(pointpillars_las_catch_main PUBLIC Catch2::Catch2)
-target_compile_options(pointpillars_las_catch_main PRIVATE ${_las_warnings})
-if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
-  target_compile_options(pointpillars_las_catch_main PRIVATE -Wno-maybe-uninitialized)
-endif()
+# Catch2's main is tests/CMakeLists.txt's scatterconv_catch_main, compiled once for every test
+# executable (under ASan it is the slowest file of the build).
 
 add_executable(test_pointpillars_las
-  $<TARGET_OBJECTS:pointpillars_las_catch_main>
+  $<TARGET_OBJECTS:scatterconv_catch_main>
   test_las_reader.cpp
   test_las_formats.cpp
   test_las_writer.cpp
@@ -63,7 +56,7 @@ add_test(NAME las_fuzz_corpus COMMAND test_pointpillars_las "[fuzz_corpus]")
 
 if(TARGET las_info)
   find_package(nlohmann_json 3 REQUIRED)
-  add_executable(test_las_info $<TARGET_OBJECTS:pointpillars_las_catch_main> test_las_info.cpp)
+  add_executable(test_las_info $<TARGET_OBJECTS:scatterconv_catch_main> test_las_info.cpp)
   target_link_libraries(test_las_info PRIVATE pointpillars_las Catch2::Catch2 nlohmann_json::nlohmann_json)
   target_compile_options(test_las_info PRIVATE ${_las_warnings})
   target_compile_definitions(test_las_info PRIVATE
@@ -118,7 +111,7 @@ if(SCATTERCONV_BUILD_FUZZERS)
 endif()
 
 # Frames and pillars of the detector's data path.
-add_executable(test_pointpillars_data $<TARGET_OBJECTS:pointpillars_las_catch_main>
+add_executable(test_pointpillars_data $<TARGET_OBJECTS:scatterconv_catch_main>
   test_frame_splitter.cpp test_las_frames.cpp test_pillarizer.cpp)
 if(NOT TARGET pointpillars::pillars)
   message(FATAL_ERROR "tests/pointpillars_drone needs the examples (SCATTERCONV_BUILD_EXAMPLES=ON)")
@@ -156,13 +149,19 @@ add_subdirectory(tracking)
 # The network: weights-file checks and parity of the head outputs with the PyTorch reference.
 add_subdirectory(network)
 
+# The altitude refinement after NMS (detector/refine_altitude.hpp).
+add_executable(test_refine_altitude $<TARGET_OBJECTS:scatterconv_catch_main> test_refine_altitude.cpp)
+target_link_libraries(test_refine_altitude PRIVATE pointpillars::detector Catch2::Catch2)
+target_compile_options(test_refine_altitude PRIVATE ${_las_warnings})
+add_test(NAME refine_altitude COMMAND test_refine_altitude "[refine_altitude]")
+
 # drone-detect end to end on the network parity fixture's frames and random model.
 execute_process(COMMAND ${SCATTERCONV_TORCH_PYTHON} -c "import torch, numpy" RESULT_VARIABLE _detect_no_torch
                 OUTPUT_QUIET ERROR_QUIET)
 if(TARGET drone_detect AND NOT _detect_no_torch)
   set(_detect_work ${CMAKE_CURRENT_BINARY_DIR}/drone_detect_work)
   file(MAKE_DIRECTORY ${_detect_work})
-  add_executable(test_drone_detect $<TARGET_OBJECTS:pointpillars_las_catch_main> test_drone_detect.cpp)
+  add_executable(test_drone_detect $<TARGET_OBJECTS:scatterconv_catch_main> test_drone_detect.cpp)
   target_link_libraries(test_drone_detect PRIVATE pointpillars::detector Catch2::Catch2)
   target_compile_options(test_drone_detect PRIVATE ${_las_warnings})
   target_compile_definitions(test_drone_detect PRIVATE

@@ -30,7 +30,8 @@ line per detection:
   {"file": F, "frame": N, "time": T, "x": .., "y": .., "z": .., "l": .., "w": .., "h": ..,
    "yaw": .., "score": .., "layer": L}
 x forward, y left, z up (metres, detector frame), yaw in radians counter-clockwise from +x,
-time = the frame window's start (GPS seconds), layer = the altitude layer of the anchor.
+time = the frame window's start (GPS seconds), layer = the altitude layer of the anchor (with
+--refine-altitude: the layer containing the refined z).
 
 options:
   --weights FILE        safetensors weights with their config (default: the bundled
@@ -44,6 +45,11 @@ options:
                         accumulation); the CPU runs fp32 only
   --window MS           frame length in milliseconds (default 100)
   --score-threshold S   keep detections with score >= S (default: the weights' config)
+  --refine-altitude     (the default) after NMS, move each box's z to the median of the
+                        densest 0.5 m cluster of the frame's points inside its footprint
+                        within +-2.5 m of the network's z (at least 3 points; else the box
+                        stays) and set its layer to match (docs/postprocess.md)
+  --no-refine-altitude  report the network's z as decoded
   --range x0,y0,z0,x1,y1,z1
                         drop points outside this box (metres, detector frame) before
                         pillarization; the network's own range (from the weights) still applies
@@ -108,6 +114,7 @@ int main(int argc, char** argv) {
   std::vector<std::string> files;
   FrameSplitter::Options frames;
   double score_threshold = NAN;
+  bool refine_altitude = true;
   std::vector<double> range;
   bool timing = false;
   alerts::LiveOptions live;  // --tracker, --tracks, --alerts, --alert-port, --realtime, ...
@@ -134,6 +141,10 @@ int main(int argc, char** argv) {
       frames.window_s = ms / 1000.0;
     } else if (a == "--score-threshold") {
       score_threshold = parse_numbers(a, value(), 1)[0];
+    } else if (a == "--refine-altitude") {
+      refine_altitude = true;
+    } else if (a == "--no-refine-altitude") {
+      refine_altitude = false;
     } else if (a == "--range") {
       range = parse_numbers(a, value(), 6);
       if (!(range[3] > range[0] && range[4] > range[1] && range[5] > range[2]))
@@ -173,6 +184,7 @@ int main(int argc, char** argv) {
   try {
     if (device == "cpu" && precision != "fp32") usage_error("--precision " + precision + " needs --device cuda");
     DetectorOptions detector_options;
+    detector_options.refine_altitude.enabled = refine_altitude;
     if (device == "cuda") {
       detector_options.device = Device::cuda;
       detector_options.cuda.precision = parse_precision(precision);

@@ -21,17 +21,9 @@ if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
   set(_eval_warnings -Wall -Wextra)
 endif()
 
-# Catch2's main, compiled once for both executables. GCC 12 with -fsanitize=address warns
-# (-Wmaybe-uninitialized, a known false positive in libstdc++'s std::regex that Catch2's main
-# uses); as in tests/pointpillars_drone/CMakeLists.txt, that warning is off for this file only.
-add_library(pointpillars_eval_catch_main OBJECT test_main.cpp)
-target_link_libraries(pointpillars_eval_catch_main PUBLIC Catch2::Catch2)
-target_compile_options(pointpillars_eval_catch_main PRIVATE ${_eval_warnings})
-if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
-  target_compile_options(pointpillars_eval_catch_main PRIVATE -Wno-maybe-uninitialized)
-endif()
+# Catch2's main: tests/CMakeLists.txt's scatterconv_catch_main, compiled once for all tests.
 
-add_executable(test_pointpillars_eval $<TARGET_OBJECTS:pointpillars_eval_catch_main> test_eval.cpp)
+add_executable(test_pointpillars_eval $<TARGET_OBJECTS:scatterconv_catch_main> test_eval.cpp)
 target_link_libraries(test_pointpillars_eval PRIVATE pointpillars::eval Catch2::Catch2)
 target_compile_options(test_pointpillars_eval PRIVATE ${_eval_warnings})
 add_test(NAME eval_records COMMAND test_pointpillars_eval "[records]")
@@ -43,7 +35,7 @@ add_test(NAME eval_empty COMMAND test_pointpillars_eval "[empty]")
 add_test(NAME eval_report COMMAND test_pointpillars_eval "[report]")
 add_test(NAME eval_config COMMAND test_pointpillars_eval "[config]")
 
-add_executable(test_drone_eval_cli $<TARGET_OBJECTS:pointpillars_eval_catch_main> test_drone_eval_cli.cpp)
+add_executable(test_drone_eval_cli $<TARGET_OBJECTS:scatterconv_catch_main> test_drone_eval_cli.cpp)
 target_link_libraries(test_drone_eval_cli PRIVATE nlohmann_json::nlohmann_json Catch2::Catch2)
 target_compile_options(test_drone_eval_cli PRIVATE ${_eval_warnings})
 target_compile_definitions(test_drone_eval_cli PRIVATE DRONE_EVAL_EXE="$<TARGET_FILE:drone_eval>")

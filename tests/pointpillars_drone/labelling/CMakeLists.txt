@@ -13,18 +13,13 @@ endif()
 set(_labelling_work ${CMAKE_CURRENT_BINARY_DIR}/work)
 file(MAKE_DIRECTORY ${_labelling_work})
 
-add_executable(test_pointpillars_labelling test_main.cpp test_wgs84.cpp test_sbet.cpp test_flight_log.cpp
+add_executable(test_pointpillars_labelling $<TARGET_OBJECTS:scatterconv_catch_main> test_wgs84.cpp test_sbet.cpp test_flight_log.cpp
                                            test_drone_label.cpp)
 target_link_libraries(test_pointpillars_labelling PRIVATE pointpillars::labelling pointpillars::eval Catch2::Catch2)
 target_compile_definitions(test_pointpillars_labelling PRIVATE LABELLING_WORK_DIR="${_labelling_work}"
                                                                DRONE_LABEL_EXE="$<TARGET_FILE:drone_label>")
 if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
   target_compile_options(test_pointpillars_labelling PRIVATE -Wall -Wextra)
-endif()
-if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
-  # GCC 12's -Wmaybe-uninitialized false positive in libstdc++'s std::regex (Catch2's main),
-  # as in the other Catch2 mains of tests/pointpillars_drone.
-  set_source_files_properties(test_main.cpp PROPERTIES COMPILE_OPTIONS -Wno-maybe-uninitialized)
 endif()
 add_dependencies(test_pointpillars_labelling drone_label)
 

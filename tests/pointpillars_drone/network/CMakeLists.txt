@@ -16,7 +16,7 @@ if(NOT TARGET pointpillars::network)
 endif()
 
 set(_network_parity_dir ${CMAKE_CURRENT_BINARY_DIR}/parity)
-add_executable(test_pointpillars_network catch_main.cpp test_network_weights.cpp test_network_parity.cpp)
+add_executable(test_pointpillars_network $<TARGET_OBJECTS:scatterconv_catch_main> test_network_weights.cpp test_network_parity.cpp)
 target_link_libraries(test_pointpillars_network PRIVATE pointpillars::network Catch2::Catch2)
 if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
   target_compile_options(test_pointpillars_network PRIVATE -Wall -Wextra)

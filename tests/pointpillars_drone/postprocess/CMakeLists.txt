@@ -15,10 +15,9 @@ if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
   set(_post_warnings -Wall -Wextra)
 endif()
 
-add_library(pointpillars_postprocess_catch_main OBJECT test_main.cpp)
-target_link_libraries(pointpillars_postprocess_catch_main PUBLIC Catch2::Catch2)
+# Catch2's main: tests/CMakeLists.txt's scatterconv_catch_main, compiled once for all tests.
 
-add_executable(test_pointpillars_postprocess $<TARGET_OBJECTS:pointpillars_postprocess_catch_main>
+add_executable(test_pointpillars_postprocess $<TARGET_OBJECTS:scatterconv_catch_main>
                test_postprocess.cpp)
 target_link_libraries(test_pointpillars_postprocess PRIVATE pointpillars::postprocess Catch2::Catch2)
 target_compile_options(test_pointpillars_postprocess PRIVATE ${_post_warnings})
@@ -39,7 +38,7 @@ if(NOT TARGET nlohmann_json::nlohmann_json)
            "SKIPPED: nlohmann_json not found (apt-get install nlohmann-json3-dev)")
   set_tests_properties(postprocess_parity PROPERTIES SKIP_REGULAR_EXPRESSION "SKIPPED")
 else()
-  add_executable(test_pointpillars_postprocess_parity $<TARGET_OBJECTS:pointpillars_postprocess_catch_main>
+  add_executable(test_pointpillars_postprocess_parity $<TARGET_OBJECTS:scatterconv_catch_main>
                  test_postprocess_parity.cpp)
   target_link_libraries(test_pointpillars_postprocess_parity PRIVATE pointpillars::postprocess Catch2::Catch2
                         nlohmann_json::nlohmann_json)

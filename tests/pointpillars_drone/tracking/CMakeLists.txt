@@ -1,6 +1,6 @@
 # Tests of tracking, the separation monitor and the ground link (docs/tracking.md).
 #
-# Targets: test_pointpillars_tracking (Catch2; main in test_main.cpp).
+# Targets: test_pointpillars_tracking (Catch2; main: tests/CMakeLists.txt's scatterconv_catch_main).
 # Tests:   tracking_assignment, tracking_paper, tracking_kalman, tracking_compare,
 #          tracking_separation, tracking_ground_link, tracking_drone_ground, tracking_realtime,
 #          tracking_track_eval_cli,
@@ -18,16 +18,9 @@ if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
   set(_tracking_warnings -Wall -Wextra)
 endif()
 
-# Catch2's main on its own, without -Wmaybe-uninitialized under GCC (the libstdc++ std::regex
-# false positive with -fsanitize=address, as in tests/pointpillars_drone/CMakeLists.txt).
-add_library(pointpillars_tracking_catch_main OBJECT test_main.cpp)
-target_link_libraries(pointpillars_tracking_catch_main PUBLIC Catch2::Catch2)
-target_compile_options(pointpillars_tracking_catch_main PRIVATE ${_tracking_warnings})
-if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
-  target_compile_options(pointpillars_tracking_catch_main PRIVATE -Wno-maybe-uninitialized)
-endif()
+# Catch2's main: tests/CMakeLists.txt's scatterconv_catch_main, compiled once for all tests.
 
-add_executable(test_pointpillars_tracking $<TARGET_OBJECTS:pointpillars_tracking_catch_main>
+add_executable(test_pointpillars_tracking $<TARGET_OBJECTS:scatterconv_catch_main>
   test_assignment.cpp test_trackers.cpp test_separation.cpp test_ground_link.cpp test_drone_ground.cpp
   test_realtime.cpp test_drone_track_eval.cpp)
 target_link_libraries(test_pointpillars_tracking PRIVATE pointpillars::alerts Eigen3::Eigen
@@ -57,7 +50,7 @@ execute_process(COMMAND ${SCATTERCONV_TORCH_PYTHON} -c "import torch, numpy" RES
 if(TARGET drone_detect AND NOT _live_no_torch)
   set(_live_work ${CMAKE_CURRENT_BINARY_DIR}/drone_detect_live_work)
   file(MAKE_DIRECTORY ${_live_work})
-  add_executable(test_drone_detect_live $<TARGET_OBJECTS:pointpillars_tracking_catch_main> test_drone_detect_live.cpp)
+  add_executable(test_drone_detect_live $<TARGET_OBJECTS:scatterconv_catch_main> test_drone_detect_live.cpp)
   target_link_libraries(test_drone_detect_live PRIVATE pointpillars::detector pointpillars::alerts Catch2::Catch2)
   target_compile_options(test_drone_detect_live PRIVATE ${_tracking_warnings})
   target_compile_definitions(test_drone_detect_live PRIVATE

@@ -106,7 +106,7 @@ def test_twinset_run_validates_and_keeps_the_best(tmp_path, twinset):
 def test_early_stopping_on_validation_f1(tmp_path, twinset, monkeypatch):
     f1s = iter([0.2, 0.5, 0.4, 0.45, 0.3, 0.9])
 
-    def fake_validate(model, ds, cfg, device, ctx, bs):
+    def fake_validate(model, ds, cfg, device, ctx, bs, thresholds=()):
         f = next(f1s)
         return {"tp": 1, "fp": 0, "fn": 0, "hard": 0, "ignored": 0, "frames": 1, "precision": f, "recall": f, "f1": f}
 

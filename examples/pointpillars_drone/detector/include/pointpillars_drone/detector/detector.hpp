@@ -17,6 +17,7 @@
 #include "pointpillars_drone/network/network_cuda.hpp"
 #include "pointpillars_drone/pillars/pillarizer.hpp"
 #include "pointpillars_drone/postprocess/postprocess.hpp"
+#include "refine_altitude.hpp"
 
 namespace scatterconv::drone {
 
@@ -63,6 +64,7 @@ enum class Device { cpu, cuda };
 struct DetectorOptions {
   Device device = Device::cpu;
   CudaNetworkOptions cuda;  // precision, graph, device ordinal (Device::cuda only)
+  AltitudeRefineOptions refine_altitude;  // after NMS, on the host, both devices (refine_altitude.hpp)
 };
 
 class Detector {
@@ -73,6 +75,7 @@ class Detector {
         pillarizer_(network_.config().pillars),
         post_(postprocess_config(network_.config())),
         options_(options) {
+    if (options_.refine_altitude.enabled) options_.refine_altitude.check();
     if (options_.device == Device::cuda)
       cuda_ = std::make_unique<CudaNetwork>(network_.layers(), network_.config().pillars, options_.cuda);
   }
@@ -98,6 +101,7 @@ class Detector {
     network_.run(pillars_, head_);
     const auto t2 = clock::now();
     auto dets = drone::postprocess(post_, head_.sites, head_.cls, head_.box, head_.dir);
+    refine_altitude(dets, points.data(), points.size(), post_.anchors, options_.refine_altitude);
     const auto t3 = clock::now();
     if (times) {
       const auto ms = [](auto a, auto b) { return std::chrono::duration<double, std::milli>(b - a).count(); };
@@ -125,6 +129,7 @@ class Detector {
                   &cuda_times_);
     const auto t1 = clock::now();
     auto dets = drone::postprocess(post_, head_.sites, head_.cls, head_.box, head_.dir);
+    refine_altitude(dets, points.data(), points.size(), post_.anchors, options_.refine_altitude);
     const auto t2 = clock::now();
     if (times) {
       const auto ms = [](auto a, auto b) { return std::chrono::duration<double, std::milli>(b - a).count(); };
