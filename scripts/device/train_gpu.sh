@@ -42,7 +42,9 @@
 #      While the script runs, the printed output goes to $OUT/train_stdout.txt; at the end it
 #      is folded into train_summary.json and removed (a call killed before that brings back
 #      train_stdout.txt instead, still at most 5 files).
-#   --fit-epochs: before training, a probe of 25 iterations measures the seconds per step
+#   --fit-epochs: before training, a probe of 25 + 4 x workers iterations measures the seconds per
+#   step over its second half (after the loaders' prefetched batches, 2 per worker, are used
+#   up, so that a run bound by data loading is measured as such)
 #   (training plus waiting for data); the run then gets --epochs = what fits --max-minutes
 #   (validation counted as 40% of an epoch's training time divided by --val-every, a margin
 #   measured on nothing better than the first run), so that the one-cycle schedule ends inside
@@ -170,15 +172,17 @@ start=$(date +%s)
 if [ "$fit_epochs" = 1 ] && [ -z "$resume" ]; then
   probe=$run_dir/../probe
   rm -rf "$probe"
-  say "probe: 25 iterations to measure the step time"
-  "$PYTHON" -m ppdrone.train --out "$probe" "${common[@]}" --max-iters 25 \
+  probe_iters=$((25 + 4 * workers))
+  say "probe: $probe_iters iterations to measure the step time"
+  "$PYTHON" -m ppdrone.train --out "$probe" "${common[@]}" --max-iters "$probe_iters" \
     --patience 0 --val-every 1000 "${extra[@]}" > "$probe.out" 2>&1
   cat "$probe.out" >> "$log"
   fit=$("$PYTHON" - "$probe/log.jsonl" "$max_minutes" "$start" "$probe.out" "$val_every" <<'PY'
 import json, sys, time
 recs = [json.loads(l) for l in open(sys.argv[1])]
 # Wall time per step: the step itself plus any wait for the data loader.
-steps = [r["seconds"] + r.get("data_seconds", 0.0) for r in recs if "seconds" in r and "iteration" in r][5:]
+steps = [r["seconds"] + r.get("data_seconds", 0.0) for r in recs if "seconds" in r and "iteration" in r]
+steps = steps[len(steps) // 2:]  # past the prefetched batches
 head = next(json.loads(l[l.index("{"):]) for l in open(sys.argv[4]) if '"steps_per_epoch"' in l)
 steps.sort()
 step_s = steps[len(steps) // 2]

@@ -101,3 +101,85 @@ def test_hard_boxes_turn_negatives_into_ignored_but_keep_real_positives():
     # A hard box on top of a real GT does not remove the real GT's positives.
     both = assigner.assign(real, ignore_boxes=real.clone())
     assert torch.equal(both.pos_index, plain.pos_index)
+
+
+def dense_reference(cfg, anchors, gt, ign):
+    """Brute force: every GT (and hard box) against every anchor of its layer, no candidate
+    window; the rules of the module docstring written out on the full anchor set."""
+    from ppdrone.anchors import anchor_layer_of_z
+    from ppdrone.iou import bev_iou
+    ac = cfg.anchors
+    flat = anchors.reshape(-1, 7)
+    n = flat.shape[0]
+    layer_of = (torch.arange(n) % cfg.num_anchors_per_location()) // len(ac.rotations_deg)
+    max_iou = torch.zeros(n, dtype=torch.float64)
+    best = torch.full((n,), -1, dtype=torch.long)
+    forced = torch.zeros(n, dtype=torch.bool)
+    forced_gt = torch.full((n,), -1, dtype=torch.long)
+    for g in range(gt.shape[0]):
+        layer = int(anchor_layer_of_z(gt[g:g + 1, 2], cfg)[0])
+        if layer < 0:
+            continue
+        idx = torch.nonzero(layer_of == layer).squeeze(1)
+        iou = bev_iou(flat[idx], gt[g].expand(idx.numel(), 7))
+        better = iou > max_iou[idx]
+        max_iou[idx[better]] = iou[better]
+        best[idx[better]] = g
+        if iou.max() > 0 and ac.force_best_anchor:
+            w = idx[iou == iou.max()]
+            forced[w] = True
+            forced_gt[w] = g
+    labels = torch.full((n,), -1, dtype=torch.int8)
+    labels[max_iou < ac.unmatched_threshold] = 0
+    hard = torch.zeros(n, dtype=torch.bool)
+    for g in range(ign.shape[0]):
+        layer = int(anchor_layer_of_z(ign[g:g + 1, 2], cfg)[0])
+        if layer < 0:
+            continue
+        idx = torch.nonzero(layer_of == layer).squeeze(1)
+        iou = bev_iou(flat[idx], ign[g].expand(idx.numel(), 7))
+        if iou.max() <= 0:
+            continue
+        hard[idx[(iou >= ac.unmatched_threshold) | (iou == iou.max())]] = True
+    labels[hard & (labels == 0)] = -1
+    pos = (max_iou >= ac.matched_threshold) | forced
+    labels[pos] = 1
+    pi = torch.nonzero(pos).squeeze(1)
+    pg = torch.where(forced[pi] & (max_iou[pi] < ac.matched_threshold), forced_gt[pi], best[pi])
+    return labels, pi, pg
+
+
+def test_windowed_matching_equals_the_brute_force_over_every_anchor():
+    """The assigner looks only at a window of cells around each box; on random scenes (boxes
+    anywhere, partly outside the grid, out of the layers, overlapping, tiny and large, hard
+    cases among them) its labels, positives and their GTs equal a brute-force match against every
+    anchor of the box's layer. Seed printed."""
+    import random
+    seed = random.randrange(2 ** 31)
+    print(f"seed {seed}")
+    rng = torch.Generator().manual_seed(seed)
+    cfg, anchors, assigner = setup()
+    r = cfg.pillars.point_cloud_range
+    total_pos = 0
+    for scene in range(12):
+        def boxes(k):
+            b = torch.empty(k, 7, dtype=torch.float64)
+            b[:, 0] = r[0] - 2 + torch.rand(k, generator=rng, dtype=torch.float64) * (r[3] - r[0] + 4)
+            b[:, 1] = r[1] - 2 + torch.rand(k, generator=rng, dtype=torch.float64) * (r[4] - r[1] + 4)
+            b[:, 2] = r[2] - 1 + torch.rand(k, generator=rng, dtype=torch.float64) * (r[5] - r[2] + 2)
+            b[:, 3:5] = 0.3 + torch.rand(k, 2, generator=rng, dtype=torch.float64) * 2.5
+            b[:, 5] = 1.0
+            b[:, 6] = (torch.rand(k, generator=rng, dtype=torch.float64) - 0.5) * 6.3
+            return b
+        gt, ign = boxes(1 + scene % 5), boxes(scene % 3)
+        if scene % 4 == 0 and gt.shape[0] > 1:
+            gt[1, :3] = gt[0, :3] + 0.2  # two GTs competing for the same anchors
+        t = assigner.assign(gt.float(), ignore_boxes=ign.float())
+        labels, pi, pg = dense_reference(cfg, anchors, gt.float().double(), ign.float().double())
+        assert torch.equal(t.labels, labels), scene
+        assert torch.equal(t.pos_index, pi), scene
+        assert torch.equal(t.pos_gt, pg), scene
+        assert t.stats["negatives"] == int((labels == 0).sum())
+        assert t.stats["positives"] == int(pi.numel())
+        total_pos += int(pi.numel())
+    assert total_pos > 0  # the scenes do make positives to compare

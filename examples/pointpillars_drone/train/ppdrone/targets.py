@@ -67,65 +67,102 @@ class TargetAssigner:
         self.layer_index = [idx[:, l, :].reshape(-1) for l in range(self.num_layers)]
         la, wa = cfg.anchors.size[0], cfg.anchors.size[1]
         self.anchor_radius = 0.5 * (la * la + wa * wa) ** 0.5
+        # The anchor centres' columns (x) and rows (y): make_anchors puts every anchor of a
+        # cell at the cell centre, so a box's candidates are a window of cells found by
+        # searchsorted instead of a distance test over all H W R anchors of its layer.
+        grid = anchors.to(torch.float64).reshape(h, w, a, 7)
+        self.col_x = grid[0, :, 0, 0].contiguous()
+        self.row_y = grid[:, 0, 0, 1].contiguous()
+        self.num_rotations = r
+        self.a = a
+        self.w = w
 
     def _candidates(self, box: torch.Tensor, layer: int):
-        """Flat indices and BEV IoU of the anchors of `layer` that can overlap box."""
-        cand = self.layer_index[layer]
-        anc = self.anchors[cand]
-        # Only anchors whose bounding circle meets the box's can overlap it.
+        """Flat indices (ascending) and BEV IoU of the anchors of `layer` that can overlap box:
+        those whose bounding circle meets the box's (the same test, on the same float64 values,
+        as over the whole layer; the cells outside the window fail it)."""
         reach = self.anchor_radius + 0.5 * float(torch.sqrt(box[3] ** 2 + box[4] ** 2))
-        near = (anc[:, 0] - box[0]) ** 2 + (anc[:, 1] - box[1]) ** 2 < reach * reach
-        cand, anc = cand[near], anc[near]
-        return cand, bev_iou(anc, box.expand_as(anc)) if cand.numel() else anc.new_zeros(0)
+        bx, by = float(box[0]), float(box[1])
+        c0 = int(torch.searchsorted(self.col_x, torch.tensor(bx - reach, dtype=torch.float64)))
+        c1 = int(torch.searchsorted(self.col_x, torch.tensor(bx + reach, dtype=torch.float64), right=True))
+        r0 = int(torch.searchsorted(self.row_y, torch.tensor(by - reach, dtype=torch.float64)))
+        r1 = int(torch.searchsorted(self.row_y, torch.tensor(by + reach, dtype=torch.float64), right=True))
+        # One more cell each side: the circle test below decides, whatever the rounding of
+        # the window's bounds.
+        c0, c1 = max(0, c0 - 1), min(self.col_x.numel(), c1 + 1)
+        r0, r1 = max(0, r0 - 1), min(self.row_y.numel(), r1 + 1)
+        if c1 <= c0 or r1 <= r0:
+            return torch.zeros(0, dtype=torch.long), torch.zeros(0, dtype=torch.float64)
+        xs, ys = self.col_x[c0:c1], self.row_y[r0:r1]
+        near = (xs[None, :] - box[0]) ** 2 + (ys[:, None] - box[1]) ** 2 < reach * reach  # (rows, cols)
+        yy, xx = torch.nonzero(near, as_tuple=True)  # raster order
+        cells = (yy + r0) * self.w + (xx + c0)
+        rot = torch.arange(self.num_rotations)
+        cand = (cells[:, None] * self.a + layer * self.num_rotations + rot[None, :]).reshape(-1)
+        if cand.numel() == 0:
+            return cand, torch.zeros(0, dtype=torch.float64)
+        anc = self.anchors[cand]
+        return cand, bev_iou(anc, box.expand_as(anc))
 
     def assign(self, gt_boxes: torch.Tensor, ignore_boxes: torch.Tensor = None) -> Targets:
+        """Only anchors near a box can be anything but negative, so the matching runs on the
+        union U of the boxes' candidates; every other anchor is a negative (max IoU 0)."""
         cfg = self.cfg.anchors
         n = self.anchors.shape[0]
         gt = gt_boxes.to(torch.float64).reshape(-1, 7)
-        max_iou = torch.zeros(n, dtype=torch.float64)
-        best_gt = torch.full((n,), -1, dtype=torch.long)
-        forced = torch.zeros(n, dtype=torch.bool)
-        forced_gt = torch.full((n,), -1, dtype=torch.long)
+        ign = ignore_boxes.to(torch.float64).reshape(-1, 7) if ignore_boxes is not None else gt.new_zeros(0, 7)
         layers = anchor_layer_of_z(gt[:, 2], self.cfg) if len(gt) else torch.zeros(0, dtype=torch.long)
+        ign_layers = anchor_layer_of_z(ign[:, 2], self.cfg) if len(ign) else torch.zeros(0, dtype=torch.long)
+        gt_cands = [self._candidates(gt[g], int(layers[g])) if int(layers[g]) >= 0 else None
+                    for g in range(gt.shape[0])]
+        ign_cands = [self._candidates(ign[g], int(ign_layers[g])) if int(ign_layers[g]) >= 0 else None
+                     for g in range(ign.shape[0])]
+        parts = [c[0] for c in gt_cands + ign_cands if c is not None]
+        U = torch.unique(torch.cat(parts)) if parts else torch.zeros(0, dtype=torch.long)  # sorted
+        m = U.numel()
+        max_iou = torch.zeros(m, dtype=torch.float64)
+        best_gt = torch.full((m,), -1, dtype=torch.long)
+        forced = torch.zeros(m, dtype=torch.bool)
+        forced_gt = torch.full((m,), -1, dtype=torch.long)
         gt_without_overlap = 0
-        for g in range(gt.shape[0]):
-            layer = int(layers[g])
-            if layer < 0:
+        for g, c in enumerate(gt_cands):
+            if c is None:
                 continue
-            cand, iou = self._candidates(gt[g], layer)
+            cand, iou = c
             if cand.numel() == 0:
                 gt_without_overlap += 1
                 continue
-            better = iou > max_iou[cand]
-            max_iou[cand[better]] = iou[better]
-            best_gt[cand[better]] = g
+            at = torch.searchsorted(U, cand)
+            better = iou > max_iou[at]
+            max_iou[at[better]] = iou[better]
+            best_gt[at[better]] = g
             top = iou.max()
             if top <= 0:
                 gt_without_overlap += 1
                 continue
             if cfg.force_best_anchor:
-                winners = cand[iou == top]
+                winners = at[iou == top]
                 forced[winners] = True
                 forced_gt[winners] = g
-        labels = torch.full((n,), -1, dtype=torch.int8)
-        labels[max_iou < cfg.unmatched_threshold] = 0
-        ign = ignore_boxes.to(torch.float64).reshape(-1, 7) if ignore_boxes is not None else gt.new_zeros(0, 7)
-        ign_layers = anchor_layer_of_z(ign[:, 2], self.cfg) if len(ign) else torch.zeros(0, dtype=torch.long)
-        ignored_by_hard = torch.zeros(n, dtype=torch.bool)
-        for g in range(ign.shape[0]):
-            if int(ign_layers[g]) < 0:
+        label_u = torch.full((m,), -1, dtype=torch.int8)
+        label_u[max_iou < cfg.unmatched_threshold] = 0
+        ignored_by_hard = torch.zeros(m, dtype=torch.bool)
+        for c in ign_cands:
+            if c is None:
                 continue
-            cand, iou = self._candidates(ign[g], int(ign_layers[g]))
+            cand, iou = c
             if cand.numel() == 0 or float(iou.max()) <= 0:
                 continue
             hit = (iou >= cfg.unmatched_threshold) | ((iou == iou.max()) if cfg.force_best_anchor else False)
-            ignored_by_hard[cand[hit]] = True
-        labels[ignored_by_hard & (labels == 0)] = -1
-        pos = (max_iou >= cfg.matched_threshold) | forced
-        labels[pos] = 1
-        pos_index = torch.nonzero(pos, as_tuple=False).squeeze(1)
-        pos_gt = torch.where(forced[pos_index] & (max_iou[pos_index] < cfg.matched_threshold),
-                             forced_gt[pos_index], best_gt[pos_index])
+            ignored_by_hard[torch.searchsorted(U, cand[hit])] = True
+        label_u[ignored_by_hard & (label_u == 0)] = -1
+        pos_u = (max_iou >= cfg.matched_threshold) | forced
+        label_u[pos_u] = 1
+        labels = torch.zeros(n, dtype=torch.int8)  # negative: no box reaches these anchors
+        labels[U] = label_u
+        sel = torch.nonzero(pos_u, as_tuple=False).squeeze(1)
+        pos_index = U[sel]
+        pos_gt = torch.where(forced[sel] & (max_iou[sel] < cfg.matched_threshold), forced_gt[sel], best_gt[sel])
         matched = gt[pos_gt] if len(pos_gt) else torch.zeros(0, 7, dtype=torch.float64)
         box_targets = encode(matched, self.anchors[pos_index]).to(torch.float32)
         dir_targets = direction_target(matched[:, 6], self.cfg)
@@ -137,9 +174,9 @@ class TargetAssigner:
             "gt_with_positive": gt_with_pos,
             "positives": int(pos_index.numel()),
             "forced_positives": int((forced & (max_iou < cfg.matched_threshold)).sum()),
-            "negatives": int((labels == 0).sum()),
+            "negatives": int(n - m + int((label_u == 0).sum())),
             "hard_boxes": int(ign.shape[0]),
-            "ignored_by_hard": int((ignored_by_hard & (labels == -1)).sum()),
+            "ignored_by_hard": int((ignored_by_hard & (label_u == -1)).sum()),
         }
         return Targets(labels=labels, pos_index=pos_index, box_targets=box_targets,
                        dir_targets=dir_targets, pos_gt=pos_gt, stats=stats)
