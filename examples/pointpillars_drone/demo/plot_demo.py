@@ -15,12 +15,14 @@ Frames are the detector's: window k covers GPS time [t0 + k w, t0 + (k + 1) w) w
 file's first point (drone-detect's rule); the label file numbers frames the same way.
 """
 import argparse
-import json
 import math
 import os
 import sys
 
 import numpy as np
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "model_eval"))
+import jsonl  # noqa: E402
 
 
 def fail(msg):
@@ -28,20 +30,7 @@ def fail(msg):
 
 
 def read_jsonl(path, what):
-    rows = []
-    try:
-        with open(path, encoding="utf-8") as f:
-            for n, line in enumerate(f, 1):
-                line = line.strip()
-                if not line:
-                    continue
-                try:
-                    rows.append(json.loads(line))
-                except json.JSONDecodeError as e:
-                    fail(f"{path}:{n}: {what}: not JSON ({e.msg})")
-    except OSError as e:
-        fail(f"{path}: {what}: {e.strerror}")
-    return rows
+    return jsonl.read_jsonl(path, fail, what)
 
 
 def box_corners(b):

@@ -22,6 +22,7 @@ import re
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import jsonl  # noqa: E402
 import matching  # noqa: E402
 
 SIM = "simulated data: digital twin"
@@ -45,18 +46,7 @@ def load_json(path):
 
 
 def read_jsonl(path):
-    rows = []
-    try:
-        with open(path, encoding="utf-8") as f:
-            for n, line in enumerate(f, 1):
-                if line.strip():
-                    try:
-                        rows.append(json.loads(line))
-                    except json.JSONDecodeError as e:
-                        fail(f"{path}:{n}: not JSON ({e.msg})")
-    except OSError as e:
-        fail(f"{path}: {e.strerror}")
-    return rows
+    return jsonl.read_jsonl(path, fail)
 
 
 def fmt(v, digits=3):

@@ -16,7 +16,11 @@ plot_frames.py map merged frames back through it). Every error names the file an
 """
 import argparse
 import json
+import os
 import sys
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import jsonl  # noqa: E402
 
 
 def fail(msg):
@@ -24,22 +28,8 @@ def fail(msg):
 
 
 def read_jsonl(path, what):
-    rows = []
-    try:
-        with open(path, encoding="utf-8") as f:
-            for n, line in enumerate(f, 1):
-                if not line.strip():
-                    continue
-                try:
-                    r = json.loads(line)
-                except json.JSONDecodeError as e:
-                    fail(f"{path}:{n}: {what}: not JSON ({e.msg})")
-                if not isinstance(r, dict) or not isinstance(r.get("frame"), int):
-                    fail(f"{path}:{n}: {what}: not an object with an integer \"frame\"")
-                rows.append(r)
-    except OSError as e:
-        fail(f"{path}: {what}: {e.strerror}")
-    return rows
+    return jsonl.read_jsonl(path, fail, what, check=lambda r: None if isinstance(r, dict) and isinstance(
+        r.get("frame"), int) else 'not an object with an integer "frame"')
 
 
 def main(argv=None):

@@ -10,8 +10,11 @@ composed twin frames, not drone-eval), the best epoch marked, and the learning r
     plot_curve.py EPOCHS.jsonl OUT.png [--title TEXT] [--dpi 90]
 """
 import argparse
-import json
+import os
 import sys
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import jsonl  # noqa: E402
 
 
 def fail(msg):
@@ -19,22 +22,12 @@ def fail(msg):
 
 
 def read_epochs(path):
-    rows = []
-    try:
-        with open(path, encoding="utf-8") as f:
-            for n, line in enumerate(f, 1):
-                if not line.strip():
-                    continue
-                try:
-                    r = json.loads(line)
-                except json.JSONDecodeError as e:
-                    fail(f"{path}:{n}: not JSON ({e.msg})")
-                for k in ("epoch", "loss"):
-                    if not isinstance(r.get(k), (int, float)):
-                        fail(f"{path}:{n}: missing or non-numeric \"{k}\"")
-                rows.append(r)
-    except OSError as e:
-        fail(f"{path}: {e.strerror}")
+    def numeric(r):
+        for k in ("epoch", "loss"):
+            if not isinstance(r.get(k), (int, float)):
+                return f'missing or non-numeric "{k}"'
+        return None
+    rows = jsonl.read_jsonl(path, fail, check=numeric)
     if not rows:
         fail(f"{path}: no epochs")
     return rows
