@@ -101,7 +101,7 @@ class Detector {
     network_.run(pillars_, head_);
     const auto t2 = clock::now();
     auto dets = drone::postprocess(post_, head_.sites, head_.cls, head_.box, head_.dir);
-    refine_altitude(dets, points.data(), points.size(), post_.anchors, options_.refine_altitude);
+    refine_altitude(dets, points.data(), points.size(), post_.anchors, options_.refine_altitude, refine_scratch_);
     const auto t3 = clock::now();
     if (times) {
       const auto ms = [](auto a, auto b) { return std::chrono::duration<double, std::milli>(b - a).count(); };
@@ -129,7 +129,7 @@ class Detector {
                   &cuda_times_);
     const auto t1 = clock::now();
     auto dets = drone::postprocess(post_, head_.sites, head_.cls, head_.box, head_.dir);
-    refine_altitude(dets, points.data(), points.size(), post_.anchors, options_.refine_altitude);
+    refine_altitude(dets, points.data(), points.size(), post_.anchors, options_.refine_altitude, refine_scratch_);
     const auto t2 = clock::now();
     if (times) {
       const auto ms = [](auto a, auto b) { return std::chrono::duration<double, std::milli>(b - a).count(); };
@@ -143,6 +143,7 @@ class Detector {
   Pillarizer pillarizer_;
   PostprocessConfig post_;
   DetectorOptions options_;
+  std::vector<double> refine_scratch_;  // refine_altitude's candidate heights, kept across frames
   std::unique_ptr<CudaNetwork> cuda_;  // Device::cuda: the GPU network (its own copy of the layers)
   CudaFrameTimes cuda_times_;
   Pillars pillars_;

@@ -41,13 +41,15 @@ struct AltitudeRefineOptions {
 /// the most of them (ties: the window whose centre is nearest the network's z); if it holds at
 /// least min_points, the box's z becomes the median z of that window's points and `layer` the
 /// anchor layer containing the new z (clamped to the layers). Returns how many boxes moved.
+/// `scratch` holds the candidate heights between calls (a caller running every frame keeps one,
+/// so that a frame allocates nothing once it has grown).
 template <class Point>
 int refine_altitude(std::vector<Detection>& dets, const Point* points, std::size_t n, const AnchorConfig& anchors,
-                    const AltitudeRefineOptions& opt) {
+                    const AltitudeRefineOptions& opt, std::vector<double>& scratch) {
   if (!opt.enabled) return 0;
   opt.check();
   int moved = 0;
-  std::vector<double> z;
+  std::vector<double>& z = scratch;
   for (auto& d : dets) {
     const double c = std::cos(double(d.box.yaw)), s = std::sin(double(d.box.yaw));
     const double hl = d.box.l / 2.0, hw = d.box.w / 2.0, z0 = d.box.z;
@@ -76,13 +78,18 @@ int refine_altitude(std::vector<Detection>& dets, const Point* points, std::size
     if (int(count) < opt.min_points) continue;
     const std::size_t m = best_i + count / 2;
     const double median = count % 2 ? z[m] : 0.5 * (z[m - 1] + z[m]);
-    const double bottom = anchors.layer_bottom();
-    const int layer = std::clamp(int(std::floor((median - bottom) / anchors.layer_height)), 0, anchors.num_layers - 1);
     if (float(median) != d.box.z) ++moved;
     d.box.z = float(median);
-    d.layer = layer;
+    d.layer = anchors.clamped_layer_of_z(median);
   }
   return moved;
+}
+
+template <class Point>
+int refine_altitude(std::vector<Detection>& dets, const Point* points, std::size_t n, const AnchorConfig& anchors,
+                    const AltitudeRefineOptions& opt) {
+  std::vector<double> scratch;
+  return refine_altitude(dets, points, n, anchors, opt, scratch);
 }
 
 }  // namespace scatterconv::drone

@@ -46,6 +46,12 @@ struct AnchorConfig {
   }
   /// Bottom of layer 0: sensor_z - L h / 2.
   double layer_bottom() const { return sensor_z - num_layers * layer_height / 2.0; }
+  /// The layer holding height z, clamped to 0..L-1 (a box just outside the layers keeps the
+  /// nearest one).
+  int clamped_layer_of_z(double z) const {
+    const int l = static_cast<int>(std::floor((z - layer_bottom()) / layer_height));
+    return l < 0 ? 0 : (l >= num_layers ? num_layers - 1 : l);
+  }
   /// Rotation r in radians (Python's math.radians: deg * (pi / 180)).
   double rotation_rad(int r) const { return rotations_deg[static_cast<std::size_t>(r)] * (kPi / 180.0); }
 
