@@ -21,27 +21,16 @@ from ppdrone.model import PointPillarsDrone
 from ppdrone.sparse import masked_batch_norm
 from ppdrone.targets import Targets
 from ppdrone.train import load_checkpoint, run
-from ppdrone.twinset_fake import PRESETS, FakeSpec, write_fake_twinset
+from twinset_setup import make_fake_twinset, tiny_twinset_config
 
 
 @pytest.fixture(scope="module")
 def twinset(tmp_path_factory):
-    d = str(tmp_path_factory.mktemp("ts"))
-    write_fake_twinset(d, FakeSpec(**vars(PRESETS["tiny"])), seed=6)
-    return d
+    return make_fake_twinset(tmp_path_factory, seed=6)
 
 
 def ts_cfg(twinset, **train):
-    cfg = tiny_config()
-    cfg.data.twinset = twinset
-    cfg.pillars.intensity_scale = 1.0 / 255
-    cfg.train.frames_per_epoch = 4
-    cfg.train.batch_size = 2
-    cfg.train.epochs = 2
-    cfg.train.seed = 9
-    for k, v in train.items():
-        setattr(cfg.train, k, v)
-    return cfg.validate()
+    return tiny_twinset_config(twinset, {"frames_per_epoch": 4, "batch_size": 2, "epochs": 2, "seed": 9}, **train)
 
 
 def quiet(s):

@@ -116,12 +116,20 @@ def dense_reference(cfg, anchors, gt, ign):
     best = torch.full((n,), -1, dtype=torch.long)
     forced = torch.zeros(n, dtype=torch.bool)
     forced_gt = torch.full((n,), -1, dtype=torch.long)
-    for g in range(gt.shape[0]):
-        layer = int(anchor_layer_of_z(gt[g:g + 1, 2], cfg)[0])
+
+    def layer_ious(box):
+        """(every anchor of box's layer, their BEV IoU with it), or None out of the layers."""
+        layer = int(anchor_layer_of_z(box[None, 2], cfg)[0])
         if layer < 0:
-            continue
+            return None
         idx = torch.nonzero(layer_of == layer).squeeze(1)
-        iou = bev_iou(flat[idx], gt[g].expand(idx.numel(), 7))
+        return idx, bev_iou(flat[idx], box.expand(idx.numel(), 7))
+
+    for g in range(gt.shape[0]):
+        hit = layer_ious(gt[g])
+        if hit is None:
+            continue
+        idx, iou = hit
         better = iou > max_iou[idx]
         max_iou[idx[better]] = iou[better]
         best[idx[better]] = g
@@ -133,11 +141,10 @@ def dense_reference(cfg, anchors, gt, ign):
     labels[max_iou < ac.unmatched_threshold] = 0
     hard = torch.zeros(n, dtype=torch.bool)
     for g in range(ign.shape[0]):
-        layer = int(anchor_layer_of_z(ign[g:g + 1, 2], cfg)[0])
-        if layer < 0:
+        hit = layer_ious(ign[g])
+        if hit is None:
             continue
-        idx = torch.nonzero(layer_of == layer).squeeze(1)
-        iou = bev_iou(flat[idx], ign[g].expand(idx.numel(), 7))
+        idx, iou = hit
         if iou.max() <= 0:
             continue
         hard[idx[(iou >= ac.unmatched_threshold) | (iou == iou.max())]] = True

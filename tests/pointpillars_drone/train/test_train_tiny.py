@@ -58,26 +58,16 @@ import pytest  # noqa: E402
 
 import ppdrone.train as train_mod  # noqa: E402
 from ppdrone.export import load_model  # noqa: E402
-from ppdrone.twinset_fake import PRESETS, FakeSpec, write_fake_twinset  # noqa: E402
+from twinset_setup import make_fake_twinset, tiny_twinset_config  # noqa: E402
 
 
 @pytest.fixture(scope="module")
 def twinset(tmp_path_factory):
-    d = str(tmp_path_factory.mktemp("ts"))
-    write_fake_twinset(d, FakeSpec(**vars(PRESETS["tiny"])), seed=4)
-    return d
+    return make_fake_twinset(tmp_path_factory, seed=4)
 
 
 def twinset_cfg(twinset, **train):
-    cfg = tiny_config()
-    cfg.data.twinset = twinset
-    cfg.pillars.intensity_scale = 1.0 / 255
-    cfg.train.frames_per_epoch = 6
-    cfg.train.epochs = 2
-    cfg.train.seed = 5
-    for k, v in train.items():
-        setattr(cfg.train, k, v)
-    return cfg.validate()
+    return tiny_twinset_config(twinset, {"frames_per_epoch": 6, "epochs": 2, "seed": 5}, **train)
 
 
 def test_twinset_run_validates_and_keeps_the_best(tmp_path, twinset):

@@ -26,10 +26,10 @@ from .anchors import make_anchors
 from .config import Config
 from .data_synthetic import collate
 from .export import load_model
-from .metrics import match_frame, summarize
+from .metrics import summarize
 from .nms import postprocess
 from .safetensors_io import load_file
-from .train import EVAL_KEYS, make_datasets
+from .train import EVAL_KEYS, add_threshold_counts, at_threshold, make_datasets
 
 
 def main(argv=None) -> int:
@@ -50,8 +50,7 @@ def main(argv=None) -> int:
     val.with_targets = False
     anchors = make_anchors(cfg, dtype=torch.float32)
     ts = sorted(args.thresholds)
-    low = Config.from_json(cfg.to_json())
-    low.post.score_threshold = ts[0]
+    low = at_threshold(cfg, ts[0])
     counts = {t: {k: 0 for k in EVAL_KEYS} for t in ts}
     own, anyl = [], []
     r = cfg.pillars.point_cloud_range
@@ -59,13 +58,8 @@ def main(argv=None) -> int:
         for i in range(len(val)):
             batch = collate([val[i]])
             out = model(batch["features"], batch["num_points"], batch["coords"], batch["batch_size"])
-            d = postprocess(low, out, anchors, 1)[0]
-            for t in ts:
-                dt = d[d[:, 7] >= t]
-                c = match_frame(dt[:, :7], dt[:, 7], batch["boxes"][0], batch["gt_points"][0], cfg.train.eval_iou,
-                                cfg.data.min_points)
-                for k in EVAL_KEYS:
-                    counts[t][k] += c[k]
+            add_threshold_counts(counts, postprocess(low, out, anchors, 1)[0], batch["boxes"][0],
+                                 batch["gt_points"][0], cfg)
             sc = torch.sigmoid(out["cls"])
             h, w = int(out["head_grid"][0]), int(out["head_grid"][1])
             ctr = anchors.reshape(h, w, sc.shape[1], 7)[out["sites"][:, 1], out["sites"][:, 2]]

@@ -62,9 +62,6 @@ class TargetAssigner:
         self.anchors = anchors.reshape(-1, 7).to(torch.float64)
         r = len(cfg.anchors.rotations_deg)
         self.num_layers = a // r
-        # Per layer: the flat indices of its anchors, (H W R,).
-        idx = torch.arange(h * w * a).reshape(h * w, self.num_layers, r)
-        self.layer_index = [idx[:, l, :].reshape(-1) for l in range(self.num_layers)]
         la, wa = cfg.anchors.size[0], cfg.anchors.size[1]
         self.anchor_radius = 0.5 * (la * la + wa * wa) ** 0.5
         # The anchor centres' columns (x) and rows (y): make_anchors puts every anchor of a

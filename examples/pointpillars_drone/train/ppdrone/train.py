@@ -321,6 +321,27 @@ class CachedItems:
         return self.items[i]
 
 
+def at_threshold(cfg: Config, threshold: float) -> Config:
+    """cfg, or a copy of it with post.score_threshold lowered to threshold."""
+    if threshold >= cfg.post.score_threshold:
+        return cfg
+    low = Config.from_json(cfg.to_json())
+    low.post.score_threshold = threshold
+    return low
+
+
+def add_threshold_counts(counts: Dict[float, Dict[str, int]], dets: torch.Tensor, boxes, gt_points, cfg: Config) -> None:
+    """One frame's TP / FP / FN / hard / ignored added to counts[t] for every threshold t of
+    counts, from the detections `dets` (rows of nms.postprocess) made at the lowest of them."""
+    from .metrics import match_frame
+    low = min(counts)
+    for t in counts:
+        dt = dets[dets[:, 7] >= t] if t > low else dets
+        c = match_frame(dt[:, :7], dt[:, 7], boxes, gt_points, cfg.train.eval_iou, cfg.data.min_points)
+        for key in EVAL_KEYS:
+            counts[t][key] += c[key]
+
+
 def validate(model: PointPillarsDrone, ds, cfg: Config, device, ctx: Dist, batch_size: int, amp: bool = False,
              thresholds: Sequence[float] = ()) -> Dict:
     """P/R/F1 at 3D IoU >= train.eval_iou over the validation frames (this rank's share:
@@ -333,16 +354,13 @@ def validate(model: PointPillarsDrone, ds, cfg: Config, device, ctx: Dist, batch
     whatever lower-scored boxes exist, so its detections with score >= t are those of a pass at
     t (exact while post.max_detections is not reached at the lowest threshold)."""
     from .anchors import make_anchors
-    from .metrics import match_frame, summarize
+    from .metrics import summarize
     from .nms import postprocess
     anchors = make_anchors(cfg, dtype=torch.float32, device=device)
     mine = list(range(ctx.rank, len(ds), ctx.world))
     ts = sorted({float(cfg.post.score_threshold)} | {float(t) for t in thresholds})
     counts = {t: {k: 0 for k in EVAL_KEYS} for t in ts}
-    pcfg = cfg
-    if ts[0] < cfg.post.score_threshold:
-        pcfg = Config.from_json(cfg.to_json())
-        pcfg.post.score_threshold = ts[0]
+    pcfg = at_threshold(cfg, ts[0])
     was_training = model.training
     model.eval()
     with torch.no_grad():
@@ -355,12 +373,7 @@ def validate(model: PointPillarsDrone, ds, cfg: Config, device, ctx: Dist, batch
                 out = float_outputs(out)
             dets = postprocess(pcfg, out, anchors, b["batch_size"])
             for f, d in enumerate(dets):
-                for t in ts:
-                    dt = d[d[:, 7] >= t] if t > ts[0] else d
-                    c = match_frame(dt[:, :7], dt[:, 7], batch["boxes"][f], batch["gt_points"][f],
-                                    cfg.train.eval_iou, cfg.data.min_points)
-                    for key in EVAL_KEYS:
-                        counts[t][key] += c[key]
+                add_threshold_counts(counts, d, batch["boxes"][f], batch["gt_points"][f], cfg)
     model.train(was_training)
     per = {}
     for t in ts:
