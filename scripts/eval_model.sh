@@ -22,6 +22,9 @@
 # Environment:
 #   EVAL_BUILD     build folder (default build/release, the one scripts/test.sh and demo.sh use)
 #   EVAL_JOBS      parallel build jobs (default: nproc)
+#   EVAL_SPLIT     test (default: the held-out scenarios examples/digital_twin/scenarios/test,
+#                  for reporting) or val (examples/digital_twin/scenarios/val, for choosing
+#                  detector settings without looking at the test set)
 #   EVAL_DATA      dataset cache root (default $EVAL_BUILD/eval_data)
 #   EVAL_DATASET   a test dataset folder made earlier (DIR/test/NAME.las and .labels.jsonl), used
 #                  as it is instead of the cache lookup (the GPU machine, where drone-twin
@@ -54,7 +57,9 @@ jobs=${EVAL_JOBS:-$(nproc)}
 data_root=${EVAL_DATA:-$build/eval_data}
 plots=${EVAL_PLOTS:-1}
 here=examples/pointpillars_drone/model_eval
-scen_dir=examples/digital_twin/scenarios/test
+split=${EVAL_SPLIT:-test}
+case "$split" in test|val) ;; *) echo "eval_model: EVAL_SPLIT: '$split' is not test or val" >&2; exit 1 ;; esac
+scen_dir=examples/digital_twin/scenarios/$split
 
 die() { echo "eval_model: $*" >&2; exit 1; }
 [ -f "$weights" ] || die "$weights: no such weights file"
@@ -89,7 +94,7 @@ done
 key=$( (for f in "${scenarios[@]}"; do echo "== $f"; cat "$f"; done
         find examples/digital_twin/src examples/digital_twin/include examples/digital_twin/tools \
              examples/pointpillars_drone/demo/crop_las.py -type f | LC_ALL=C sort | xargs cat) | sha256sum | cut -c1-16)
-data=${EVAL_DATASET:-$data_root/test_$key}
+data=${EVAL_DATASET:-$data_root/${split}_$key}
 
 # --- build
 if [ -n "${EVAL_BIN:-}" ]; then
@@ -110,21 +115,21 @@ evaluate=$bin/eval/drone-eval
 
 # --- the test dataset, made once
 if [ -n "${EVAL_DATASET:-}" ]; then
-  [ -d "$data/test" ] || die "EVAL_DATASET=$data: no test/ folder in it"
-  echo "== eval_model: test dataset $data (EVAL_DATASET, not checked against the scenarios)"
+  [ -d "$data/$split" ] || die "EVAL_DATASET=$data: no $split/ folder in it"
+  echo "== eval_model: $split dataset $data (EVAL_DATASET, not checked against the scenarios)"
 elif [ -d "$data" ]; then
-  echo "== eval_model: test dataset cached in $data"
+  echo "== eval_model: $split dataset cached in $data"
 else
-  echo "== eval_model: making the test dataset ${#scenarios[@]} scenarios -> $data (simulated: digital twin)"
+  echo "== eval_model: making the $split dataset ${#scenarios[@]} scenarios -> $data (simulated: digital twin)"
   tmp=$data.tmp.$$
   rm -rf "$tmp"; mkdir -p "$tmp"
   "$build"/examples/digital_twin/drone-twin dataset "$tmp/raw" "${scenarios[@]}" --no-progress
-  mkdir -p "$tmp/test"
+  mkdir -p "$tmp/$split"
   for s in "${scenarios[@]}"; do
     n=$(python3 -c 'import json,sys; print(json.load(open(sys.argv[1]))["name"])' "$s")
-    [ -f "$tmp/raw/test/$n.las" ] || die "$s: sequence $n is not in the test split (its \"split\" must be \"test\")"
-    python3 examples/pointpillars_drone/demo/crop_las.py "$tmp/raw/test/$n.las" "$tmp/test/$n.las" >/dev/null
-    cp "$tmp/raw/test/$n.labels.jsonl" "$tmp/test/"
+    [ -f "$tmp/raw/$split/$n.las" ] || die "$s: sequence $n is not in the $split split (its \"split\" must be \"$split\")"
+    python3 examples/pointpillars_drone/demo/crop_las.py "$tmp/raw/$split/$n.las" "$tmp/$split/$n.las" >/dev/null
+    cp "$tmp/raw/$split/$n.labels.jsonl" "$tmp/$split/"
   done
   cp "$tmp/raw/manifest.json" "$tmp/raw/hard_cases.jsonl" "$tmp/"
   rm -rf "$tmp/raw"
@@ -152,7 +157,7 @@ for dev in $devices; do
   for n in "${names[@]}"; do
     # shellcheck disable=SC2086
     if ! "$detect" --weights "$weights" "${args[@]}" ${EVAL_DETECT_ARGS:-} --timing --output "$rd/det/$n.jsonl" \
-        "$data/test/$n.las" 2> "$rd/det/$n.log"; then
+        "$data/$split/$n.las" 2> "$rd/det/$n.log"; then
       tail -5 "$rd/det/$n.log" >&2
       # A GPU that nvidia-smi sees but this build cannot use (no CUDA backend): the CPU run
       # still counts; a run that was asked for by name, or the CPU's, must not fail quietly.
@@ -162,7 +167,7 @@ for dev in $devices; do
       fi
       die "drone-detect failed on $n ($dev)"
     fi
-    specs+=("$n=$data/test/$n.labels.jsonl,$rd/det/$n.jsonl")
+    specs+=("$n=$data/$split/$n.labels.jsonl,$rd/det/$n.jsonl")
   done
   t1=$(date +%s.%N)
   python3 "$here/merge_sequences.py" --out-labels "$rd/labels.jsonl" --out-detections "$rd/detections.jsonl" \
@@ -171,7 +176,7 @@ for dev in $devices; do
     "$evaluate" --labels "$rd/labels.jsonl" --detections "$rd/detections.jsonl" --min-points $mp \
         --json "$rd/eval_min$mp.json" > "$rd/eval_min$mp.txt"
     for n in "${names[@]}"; do
-      "$evaluate" --labels "$data/test/$n.labels.jsonl" --detections "$rd/det/$n.jsonl" --min-points $mp \
+      "$evaluate" --labels "$data/$split/$n.labels.jsonl" --detections "$rd/det/$n.jsonl" --min-points $mp \
           --json "$rd/seq_${n}_min$mp.json" > /dev/null 2>> "$rd/eval_warnings.txt"
     done
   done
@@ -180,7 +185,7 @@ for dev in $devices; do
 done
 
 python3 "$here/make_report.py" --out "$out" --weights "$weights" --data "$data" --devices $devices \
-    --sequences "${names[@]}"
+    --split "$split" --sequences "${names[@]}"
 if [ "$plots" = 1 ]; then
   if [ -f "$epochs" ]; then
     python3 "$here/plot_curve.py" "$epochs" "$out/training_curve.png" >/dev/null
@@ -188,7 +193,7 @@ if [ "$plots" = 1 ]; then
     echo "eval_model: no training log $epochs: no curve (set EVAL_EPOCHS)"
   fi
   first=${devices%% *}
-  python3 "$here/plot_frames.py" --run "$out/runs/$first" --data "$data" --out "$out" --weights "$weights"
+  python3 "$here/plot_frames.py" --run "$out/runs/$first" --data "$data" --split "$split" --out "$out" --weights "$weights"
 fi
 echo
 cat "$out/report.md"

@@ -12,6 +12,8 @@
 # Builds drone_detect and drone_eval with scripts/device/superbuild (CUDA, sm_90, ninja), then
 # runs scripts/eval_model.sh with EVAL_BIN / EVAL_DATASET set, EVAL_DEVICES="cpu cuda-fp32
 # cuda-fp16", no install step, pictures only when matplotlib and laspy import.
+# Environment: EVAL_CUDA_BUILD, the build folder (default /tmp/evalcudabuild; /tmp/cudabuild reuses
+# scripts/device/run_all.sh's); EVAL_DETECT_ARGS, more drone-detect options (as eval_model.sh).
 # Writes to $OUT (or /tmp/out): report.md, summary.json, eval.log, and runs.tgz (the detections,
 # drone-eval JSON and tables, logs of every run).
 set -euo pipefail
@@ -24,7 +26,7 @@ deps=$root/.devdeps
 [ -f "$archive" ] || { echo "device_eval: $archive: no such file" >&2; exit 1; }
 [ -f "$deps/include/nlohmann/json.hpp" ] || { echo "device_eval: $deps has no nlohmann-json (scripts/device/devdeps_json.sh, then carry .devdeps)" >&2; exit 1; }
 export LD_LIBRARY_PATH=$deps/lib/x86_64-linux-gnu:${LD_LIBRARY_PATH:-}
-build=/tmp/evalcudabuild
+build=${EVAL_CUDA_BUILD:-/tmp/evalcudabuild}  # e.g. /tmp/cudabuild: reuse run_all.sh's build
 data_root=/tmp/eval_dataset
 rm -rf "$data_root" && mkdir -p "$data_root"
 tar xzf "$archive" -C "$data_root"
@@ -40,6 +42,6 @@ echo "device_eval: build $(( $(date +%s) - t0 )) s" | tee -a "$OUT/eval.log"
 plots=0
 python3 -c "import matplotlib, laspy, numpy" 2>/dev/null && plots=1
 EVAL_BIN=$build/pointpillars_drone EVAL_DATASET=${dataset%/} EVAL_DEVICES="cpu cuda-fp32 cuda-fp16" \
-  EVAL_DEPS=0 EVAL_PLOTS=$plots bash scripts/eval_model.sh "$weights" /tmp/evalout 2>&1 | tee -a "$OUT/eval.log"
+  EVAL_DETECT_ARGS="${EVAL_DETECT_ARGS:-}" EVAL_DEPS=0 EVAL_PLOTS=$plots bash scripts/eval_model.sh "$weights" /tmp/evalout 2>&1 | tee -a "$OUT/eval.log"
 cp /tmp/evalout/report.md /tmp/evalout/summary.json "$OUT/"
 tar czf "$OUT/runs.tgz" -C /tmp/evalout runs

@@ -8,7 +8,7 @@ test set and of each sequence, with >= 10 and >= 3 returns; drone-detect's logs)
 cached test dataset (labels, manifest), and writes OUT/report.md and OUT/summary.json.
 
     make_report.py --out OUT --weights W --data DATA --devices cpu [cuda-fp32 cuda-fp16] \
-        --sequences NAME... [--scenarios examples/digital_twin/scenarios/test]
+        --sequences NAME... [--split test|val] [--scenarios DIR]
 
 Every table says that its data is simulated. Nothing is computed here that drone-eval did not
 count, except the summaries of the labels (boxes per sequence and by number of returns) and
@@ -98,8 +98,12 @@ def main(argv=None):
     ap.add_argument("--data", required=True)
     ap.add_argument("--devices", nargs="+", required=True)
     ap.add_argument("--sequences", nargs="+", required=True)
-    ap.add_argument("--scenarios", default="examples/digital_twin/scenarios/test")
+    ap.add_argument("--split", default="test", choices=["test", "val"],
+                    help="the dataset's folder DATA/SPLIT and the scenarios' folder (default test)")
+    ap.add_argument("--scenarios", default=None, help="default examples/digital_twin/scenarios/SPLIT")
     a = ap.parse_args(argv)
+    if a.scenarios is None:
+        a.scenarios = f"examples/digital_twin/scenarios/{a.split}"
 
     with open(a.weights, "rb") as f:
         wbytes = f.read()
@@ -114,7 +118,7 @@ def main(argv=None):
                 j = load_json(os.path.join(a.scenarios, fn))
                 scen_by_name[j.get("name")] = os.path.join(a.scenarios, fn)
     for n in a.sequences:
-        labels = read_jsonl(os.path.join(a.data, "test", f"{n}.labels.jsonl"))
+        labels = read_jsonl(os.path.join(a.data, a.split, f"{n}.labels.jsonl"))
         boxes = [b for r in labels for b in r["boxes"]]
         st = {"frames": len(labels), "empty": sum(1 for r in labels if not r["boxes"]), "boxes": len(boxes),
               "p10": sum(b["points"] >= 10 for b in boxes), "p3": sum(b["points"] >= 3 for b in boxes),
@@ -125,12 +129,14 @@ def main(argv=None):
         seq_rows.append((n, sc, st))
 
     lines = [f"# Model evaluation: `{a.weights}`", "",
-             f"**All data here is simulated (the digital twin)**: held-out test scenarios the training never saw "
-             f"(`{a.scenarios}/*.json`, dataset `{a.data}`). The model has never been scored on a real LiDAR frame.", "",
+             f"**All data here is simulated (the digital twin)**: "
+             + ("held-out test scenarios the training never saw " if a.split == "test" else
+                "validation scenarios (for choosing detector settings; not the test set) ")
+             + f"(`{a.scenarios}/*.json`, dataset `{a.data}`). The model has never been scored on a real LiDAR frame.", "",
              f"weights: `{a.weights}` ({len(wbytes):,} bytes, sha256 `{wsha[:16]}...`); detector: `drone-detect` "
              f"(C++), runs: {', '.join(a.devices)}; evaluation: `drone-eval`, 3D IoU >= 0.3.", ""]
 
-    lines += ["## Test set (" + SIM + ")", ""]
+    lines += [("## Test set (" if a.split == "test" else "## Validation set (") + SIM + ")", ""]
     rows = []
     for n, sc, st in seq_rows:
         rows.append([f"`{n}`", sc.get("scene", "?"), sc.get("monitor", "?"), f"{sc.get('drones', '?')}: {sc.get('flights', '?')}",

@@ -153,7 +153,8 @@ def draw(kind, frame, seq, local, las, gt, dets, out_path, weights, dpi):
 def main(argv=None):
     ap = argparse.ArgumentParser(description="Example frames with true and predicted boxes.")
     ap.add_argument("--run", required=True, help="OUT/runs/DEVICE of scripts/eval_model.sh")
-    ap.add_argument("--data", required=True, help="the cached test dataset (DATA/test/NAME.las)")
+    ap.add_argument("--data", required=True, help="the cached dataset (DATA/SPLIT/NAME.las)")
+    ap.add_argument("--split", default="test", choices=["test", "val"])
     ap.add_argument("--out", required=True)
     ap.add_argument("--weights", default="")
     ap.add_argument("--dpi", type=int, default=80)
@@ -186,7 +187,7 @@ def main(argv=None):
             continue
         seq = next(s for s in index["sequences"] if s["frame_offset"] <= f < s["frame_offset"] + s["frames"])
         local = f - seq["frame_offset"]
-        las = os.path.join(a.data, "test", seq["name"] + ".las")
+        las = os.path.join(a.data, a.split, seq["name"] + ".las")
         draw(kind, f, seq["name"], local, las, labels_by_frame[f]["boxes"], by_frame.get(f, []), out_path,
              a.weights, a.dpi)
         print(f"{out_path}: {seq['name']} frame {local}")
