@@ -1,8 +1,10 @@
 // The altitude refinement (refine_altitude.hpp) against hand-built frames whose answer is known:
-// a drone's cluster, the ground below it in the same column, points outside the rotated
-// footprint, too few points, and a wall spread over every height.
+// a drone's cluster, the ground or a roof below it in the same column, points outside the
+// rotated footprint, too few points, a pole spread over every height, and what happens to a
+// detection with no drone-like cluster.
 #include <catch2/catch.hpp>
 
+#include <cmath>
 #include <random>
 #include <vector>
 
@@ -25,6 +27,13 @@ Detection box_at(float x, float y, float z, float yaw = 0) {
 AltitudeRefineOptions on() {
   AltitudeRefineOptions o;
   o.enabled = true;
+  return o;
+}
+
+// The refinement that keeps boxes without a cluster (the default drops them).
+AltitudeRefineOptions keep() {
+  AltitudeRefineOptions o = on();
+  o.drop_unsupported = false;
   return o;
 }
 }  // namespace
@@ -53,10 +62,26 @@ TEST_CASE("the box moves to the drone's cluster, not the ground below it", "[ref
   CHECK(dets[0].box.h == 1.0f);
 }
 
-TEST_CASE("within the search the densest window wins, even the ground's (documented limit)", "[refine_altitude]") {
+TEST_CASE("a roof filling the footprint is not a drone, though it has more points", "[refine_altitude]") {
   std::vector<P> pts;
-  for (int i = 0; i < 12; ++i) pts.push_back({0.1f * float(i % 4), 0, 1.8f});   // a drone
-  for (int i = 0; i < 20; ++i) pts.push_back({0.05f * float(i % 5), 0.1f, -0.4f});  // a roof 2.2 m below
+  for (int i = 0; i < 12; ++i) pts.push_back({0.1f * float(i % 4), 0, 1.8f});  // a drone, 0.3 m across
+  for (int i = 0; i < 64; ++i)  // a roof 2.2 m below, a grid over the whole 1.6 m footprint
+    pts.push_back({-0.75f + 0.2f * float(i % 8), -0.75f + 0.2f * float(i / 8), -0.4f});
+  std::vector<Detection> dets{box_at(0, 0, 0.6f)};
+  REQUIRE(refine_altitude(dets, pts.data(), pts.size(), AnchorConfig{}, on()) == 1);
+  CHECK(dets[0].box.z == Approx(1.8f));
+  // With the extent test off the densest window wins again: the roof.
+  AltitudeRefineOptions any = on();
+  any.max_extent_m = 0;
+  std::vector<Detection> again{box_at(0, 0, 0.6f)};
+  refine_altitude(again, pts.data(), pts.size(), AnchorConfig{}, any);
+  CHECK(again[0].box.z == Approx(-0.4f));
+}
+
+TEST_CASE("a compact object denser than the drone still wins (documented limit)", "[refine_altitude]") {
+  std::vector<P> pts;
+  for (int i = 0; i < 12; ++i) pts.push_back({0.1f * float(i % 4), 0, 1.8f});        // a drone
+  for (int i = 0; i < 20; ++i) pts.push_back({0.05f * float(i % 5), 0.1f, -0.4f});  // a 0.2 m chimney top
   std::vector<Detection> dets{box_at(0, 0, 0.6f)};
   refine_altitude(dets, pts.data(), pts.size(), AnchorConfig{}, on());
   CHECK(dets[0].box.z == Approx(-0.4f));
@@ -66,7 +91,7 @@ TEST_CASE("the footprint is the rotated box", "[refine_altitude]") {
   // A 3.0 x 0.4 m box at yaw 90 deg covers |dx| <= 0.2, |dy| <= 1.5.
   Detection d;
   d.box = {0, 0, 0, 3.0f, 0.4f, 1.0f, float(kPi / 2)};
-  std::vector<P> inside{{0.1f, 1.2f, 1.0f}, {-0.1f, -1.3f, 1.1f}, {0.0f, 0.5f, 1.05f}};
+  std::vector<P> inside{{0.1f, 1.2f, 1.0f}, {-0.1f, 1.3f, 1.1f}, {0.0f, 0.9f, 1.05f}};
   std::vector<P> outside{{1.2f, 0.1f, -1.0f}, {1.3f, -0.1f, -1.0f}, {0.5f, 0.0f, -1.0f}, {1.0f, 0.0f, -1.02f}};
   std::vector<P> all = inside;
   all.insert(all.end(), outside.begin(), outside.end());
@@ -78,7 +103,7 @@ TEST_CASE("the footprint is the rotated box", "[refine_altitude]") {
 TEST_CASE("too few points or a disabled refinement leave the box alone", "[refine_altitude]") {
   std::vector<P> two{{0, 0, 1.0f}, {0.1f, 0, 1.02f}};
   std::vector<Detection> dets{box_at(0, 0, 0.2f)};
-  CHECK(refine_altitude(dets, two.data(), two.size(), AnchorConfig{}, on()) == 0);
+  CHECK(refine_altitude(dets, two.data(), two.size(), AnchorConfig{}, keep()) == 0);
   CHECK(dets[0].box.z == 0.2f);
   CHECK(dets[0].layer == 10);
   std::vector<P> five(5, P{0, 0, 1.0f});
@@ -88,16 +113,40 @@ TEST_CASE("too few points or a disabled refinement leave the box alone", "[refin
   CHECK(dets[0].box.z == 0.2f);
   // Points beyond the search distance do not count.
   std::vector<P> far(10, P{0, 0, 3.0f});
+  CHECK(refine_altitude(dets, far.data(), far.size(), AnchorConfig{}, keep()) == 0);
+  CHECK(dets.size() == 1);
+  // The default drops a box whose footprint holds no cluster; a disabled refinement never does.
   CHECK(refine_altitude(dets, far.data(), far.size(), AnchorConfig{}, on()) == 0);
+  CHECK(dets.empty());
 }
 
 TEST_CASE("among equal windows the one nearest the network's z wins", "[refine_altitude]") {
-  // A wall: one point every 0.1 m from z -2 to +2; every 0.5 m window holds 6 points.
-  std::vector<P> wall;
-  for (int i = 0; i <= 40; ++i) wall.push_back({0, 0, -2.0f + 0.1f * float(i)});
+  // A pole: one point every 0.1 m from z -2 to +2; every 0.5 m window holds 6 points. The guard
+  // test would reject every window of it (below), so it is off here.
+  std::vector<P> pole;
+  for (int i = 0; i <= 40; ++i) pole.push_back({0, 0, -2.0f + 0.1f * float(i)});
   std::vector<Detection> dets{box_at(0, 0, 0.73f)};
-  refine_altitude(dets, wall.data(), wall.size(), AnchorConfig{}, on());
+  AltitudeRefineOptions no_guard = on();
+  no_guard.guard_ratio = -1;
+  refine_altitude(dets, pole.data(), pole.size(), AnchorConfig{}, no_guard);
   CHECK(std::abs(dets[0].box.z - 0.73f) <= 0.1f);
+}
+
+TEST_CASE("a pole is not a drone; without a cluster a box stays or is dropped", "[refine_altitude]") {
+  std::vector<P> pole;
+  for (int i = 0; i <= 40; ++i) pole.push_back({0, 0, -2.0f + 0.1f * float(i)});
+  std::vector<Detection> dets{box_at(0, 0, 0.73f), box_at(20, 0, 0.5f)};
+  for (int i = 0; i < 5; ++i) pole.push_back({20.0f + 0.05f * float(i), 0, 1.5f});  // a drone by the second box
+  CHECK(refine_altitude(dets, pole.data(), pole.size(), AnchorConfig{}, keep()) == 1);
+  REQUIRE(dets.size() == 2);
+  CHECK(dets[0].box.z == 0.73f);  // the pole: no cluster, the network's z stays
+  CHECK(dets[1].box.z == Approx(1.5f));
+  AltitudeRefineOptions drop = on();  // the default
+  std::vector<Detection> dropped{box_at(0, 0, 0.73f), box_at(20, 0, 0.5f)};
+  CHECK(refine_altitude(dropped, pole.data(), pole.size(), AnchorConfig{}, drop) == 1);
+  REQUIRE(dropped.size() == 1);  // the pole's box is gone, the drone's kept, in order
+  CHECK(dropped[0].box.x == 20.0f);
+  CHECK(dropped[0].box.z == Approx(1.5f));
 }
 
 TEST_CASE("bad refinement options are named", "[refine_altitude]") {
@@ -107,4 +156,12 @@ TEST_CASE("bad refinement options are named", "[refine_altitude]") {
   std::vector<P> p(3, P{0, 0, 0});
   CHECK_THROWS_WITH(refine_altitude(dets, p.data(), p.size(), AnchorConfig{}, o),
                     Catch::Matchers::Contains("window > 0"));
+  o = on();
+  o.guard_m = -0.1;
+  CHECK_THROWS_WITH(refine_altitude(dets, p.data(), p.size(), AnchorConfig{}, o),
+                    Catch::Matchers::Contains("guard >= 0"));
+  o = on();
+  o.max_extent_m = NAN;
+  CHECK_THROWS_WITH(refine_altitude(dets, p.data(), p.size(), AnchorConfig{}, o),
+                    Catch::Matchers::Contains("finite max extent"));
 }

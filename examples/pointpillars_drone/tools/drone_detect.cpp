@@ -46,10 +46,17 @@ options:
   --window MS           frame length in milliseconds (default 100)
   --score-threshold S   keep detections with score >= S (default: the weights' config)
   --refine-altitude     (the default) after NMS, move each box's z to the median of the
-                        densest 0.5 m cluster of the frame's points inside its footprint
-                        within +-2.5 m of the network's z (at least 3 points; else the box
-                        stays) and set its layer to match (docs/postprocess.md)
-  --no-refine-altitude  report the network's z as decoded
+                        densest drone-like 0.5 m cluster of the frame's points inside its
+                        footprint within +-2.5 m of the network's z (at least 3 points) and
+                        set its layer to match; a box with no such cluster is dropped
+                        (docs/postprocess.md)
+  --no-refine-altitude  report the network's z as decoded, keep every box
+  --cluster-extent M    a drone-like cluster spans at most M metres in bird's-eye view
+                        (default 1.0; 0 turns the test off)
+  --cluster-guard R     and the 0.5 m just below and above it hold at most R times its points
+                        (default 0.25; a negative R turns the test off)
+  --keep-unsupported    keep a box with no drone-like cluster, at the network's z (default:
+                        drop it; --drop-unsupported)
   --range x0,y0,z0,x1,y1,z1
                         drop points outside this box (metres, detector frame) before
                         pillarization; the network's own range (from the weights) still applies
@@ -115,6 +122,7 @@ int main(int argc, char** argv) {
   FrameSplitter::Options frames;
   double score_threshold = NAN;
   bool refine_altitude = true;
+  AltitudeRefineOptions refine;
   std::vector<double> range;
   bool timing = false;
   alerts::LiveOptions live;  // --tracker, --tracks, --alerts, --alert-port, --realtime, ...
@@ -145,6 +153,16 @@ int main(int argc, char** argv) {
       refine_altitude = true;
     } else if (a == "--no-refine-altitude") {
       refine_altitude = false;
+    } else if (a == "--cluster-extent") {
+      refine.max_extent_m = parse_numbers(a, value(), 1)[0];
+      if (!std::isfinite(refine.max_extent_m)) usage_error("--cluster-extent must be a finite number");
+    } else if (a == "--cluster-guard") {
+      refine.guard_ratio = parse_numbers(a, value(), 1)[0];
+      if (!std::isfinite(refine.guard_ratio)) usage_error("--cluster-guard must be a finite number");
+    } else if (a == "--drop-unsupported") {
+      refine.drop_unsupported = true;
+    } else if (a == "--keep-unsupported") {
+      refine.drop_unsupported = false;
     } else if (a == "--range") {
       range = parse_numbers(a, value(), 6);
       if (!(range[3] > range[0] && range[4] > range[1] && range[5] > range[2]))
@@ -184,6 +202,7 @@ int main(int argc, char** argv) {
   try {
     if (device == "cpu" && precision != "fp32") usage_error("--precision " + precision + " needs --device cuda");
     DetectorOptions detector_options;
+    detector_options.refine_altitude = refine;
     detector_options.refine_altitude.enabled = refine_altitude;
     if (device == "cuda") {
       detector_options.device = Device::cuda;

@@ -143,7 +143,7 @@ class Detector {
   Pillarizer pillarizer_;
   PostprocessConfig post_;
   DetectorOptions options_;
-  std::vector<double> refine_scratch_;  // refine_altitude's candidate heights, kept across frames
+  AltitudeRefineScratch refine_scratch_;  // kept across frames: no allocation per frame
   std::unique_ptr<CudaNetwork> cuda_;  // Device::cuda: the GPU network (its own copy of the layers)
   CudaFrameTimes cuda_times_;
   Pillars pillars_;

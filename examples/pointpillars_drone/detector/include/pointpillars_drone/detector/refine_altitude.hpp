@@ -24,71 +24,138 @@ namespace scatterconv::drone {
 
 struct AltitudeRefineOptions {
   bool enabled = true;      // the detector as shipped refines; drone-detect --no-refine-altitude
-  double search_m = 2.5;   // points within +-search_m of the network's z are candidates
+  double search_m = 2.5;   // windows lie within +-search_m of the network's z
   double window_m = 0.5;   // height of the z window whose point count is maximised
-  int min_points = 3;      // fewer points in the best window: the box is left as it is
+  int min_points = 3;      // fewer points in the best accepted window: no cluster
+  // What a drone in free air looks like, so that the ground, a roof, a wall or a pole in the same
+  // column is not taken for it: the window's points span at most max_extent_m in bird's-eye
+  // view (the Iris is 0.53 x 0.70 m; a surface fills the 1.6 m footprint), and the guard_m
+  // shells just below and above the window hold at most guard_ratio times the window's count
+  // (a pole or a tree continues there). max_extent_m <= 0 or guard_ratio < 0 turn a test off.
+  // The defaults were chosen on the twin's validation scenarios (docs/postprocess.md).
+  double max_extent_m = 1.0;
+  double guard_m = 0.5;
+  double guard_ratio = 0.25;
+  // A detection with no accepted cluster: true (the default) drops it: no drone-like returns
+  // inside the box, nothing to place in 3D; false keeps it with the network's z.
+  bool drop_unsupported = true;
 
   void check() const {
     if (!(search_m > 0) || !(window_m > 0) || !std::isfinite(search_m) || !std::isfinite(window_m) || min_points < 1)
       throw std::invalid_argument("altitude refinement needs search > 0, window > 0 and min points >= 1 (got " +
                                   std::to_string(search_m) + ", " + std::to_string(window_m) + ", " +
                                   std::to_string(min_points) + ")");
+    if (!std::isfinite(max_extent_m) || !std::isfinite(guard_ratio) || !(guard_m >= 0) || !std::isfinite(guard_m))
+      throw std::invalid_argument("altitude refinement needs finite max extent and guard ratio and a guard >= 0 (got " +
+                                  std::to_string(max_extent_m) + ", " + std::to_string(guard_ratio) + ", " +
+                                  std::to_string(guard_m) + ")");
   }
 };
 
+// What refine_altitude works on, kept by a caller across frames (no allocation per frame once
+// grown): the returns inside one box's footprint (height and position in the box's frame),
+// sorted by height, and the candidate windows [first, last] over them.
+struct AltitudeRefineScratch {
+  struct FootprintPoint {
+    double z, u, v;
+  };
+  struct Window {
+    std::size_t first, last;
+    double gap;  // |window centre - network z|
+  };
+  std::vector<FootprintPoint> points;
+  std::vector<Window> windows;
+};
+
 /// For each detection: the points (any type with float x, y, z) inside its rotated BEV
-/// footprint (l x w at yaw) and within +-search_m of its z; the window of window_m in z holding
-/// the most of them (ties: the window whose centre is nearest the network's z); if it holds at
-/// least min_points, the box's z becomes the median z of that window's points and `layer` the
-/// anchor layer containing the new z (clamped to the layers). Returns how many boxes moved.
-/// `scratch` holds the candidate heights between calls (a caller running every frame keeps one,
-/// so that a frame allocates nothing once it has grown).
+/// footprint (l x w at yaw); the windows [z_i, z_i + window_m] inside +-search_m of its z,
+/// tried from the most points down (ties: the window whose centre is nearest the network's z);
+/// the first that holds at least min_points and looks like a drone (max_extent_m, guard_ratio)
+/// is the cluster: the box's z becomes the median z of its points and `layer` the anchor layer
+/// containing the new z (clamped to the layers). A detection without a cluster keeps its z, or
+/// is removed with drop_unsupported. Returns how many boxes moved (removed ones not counted).
+/// `scratch`: see AltitudeRefineScratch.
 template <class Point>
 int refine_altitude(std::vector<Detection>& dets, const Point* points, std::size_t n, const AnchorConfig& anchors,
-                    const AltitudeRefineOptions& opt, std::vector<double>& scratch) {
+                    const AltitudeRefineOptions& opt, AltitudeRefineScratch& scratch) {
+  using FootprintPoint = AltitudeRefineScratch::FootprintPoint;
+  using Window = AltitudeRefineScratch::Window;
   if (!opt.enabled) return 0;
   opt.check();
   int moved = 0;
-  std::vector<double>& z = scratch;
-  for (auto& d : dets) {
+  std::vector<FootprintPoint>& fp = scratch.points;
+  std::vector<Window>& windows = scratch.windows;
+  std::size_t kept = 0;
+  for (std::size_t k = 0; k < dets.size(); ++k) {
+    Detection d = dets[k];
     const double c = std::cos(double(d.box.yaw)), s = std::sin(double(d.box.yaw));
     const double hl = d.box.l / 2.0, hw = d.box.w / 2.0, z0 = d.box.z;
-    z.clear();
+    const double reach = opt.search_m + opt.window_m + opt.guard_m;  // windows plus their guard shells
+    fp.clear();
     for (std::size_t i = 0; i < n; ++i) {
       const double dx = double(points[i].x) - d.box.x, dy = double(points[i].y) - d.box.y;
       const double u = c * dx + s * dy, v = -s * dx + c * dy;  // in the box's frame
       if (std::abs(u) > hl || std::abs(v) > hw) continue;
       const double pz = points[i].z;
-      if (std::abs(pz - z0) <= opt.search_m) z.push_back(pz);
+      if (std::abs(pz - z0) <= reach) fp.push_back({pz, u, v});
     }
-    if (int(z.size()) < opt.min_points) continue;
-    std::sort(z.begin(), z.end());
-    std::size_t best_i = 0, best_j = 0, j = 0;
-    double best_gap = 0;
-    for (std::size_t i = 0; i < z.size(); ++i) {  // window [z[i], z[i] + window_m]
+    std::sort(fp.begin(), fp.end(), [](const FootprintPoint& a, const FootprintPoint& b) { return a.z < b.z; });
+    // Windows start at a point within the search; [first, last] are their point ranges.
+    windows.clear();
+    for (std::size_t i = 0, j = 0; i < fp.size(); ++i) {
+      if (std::abs(fp[i].z - z0) > opt.search_m) continue;
       if (j < i) j = i;
-      while (j + 1 < z.size() && z[j + 1] - z[i] <= opt.window_m) ++j;
-      const std::size_t count = j - i + 1, best_count = best_j - best_i + 1;
-      const double gap = std::abs(0.5 * (z[i] + z[j]) - z0);
-      if (i == 0 || count > best_count || (count == best_count && gap < best_gap)) {
-        best_i = i, best_j = j, best_gap = gap;
-      }
+      while (j + 1 < fp.size() && fp[j + 1].z - fp[i].z <= opt.window_m) ++j;
+      if (int(j - i + 1) >= opt.min_points) windows.push_back({i, j, std::abs(0.5 * (fp[i].z + fp[j].z) - z0)});
     }
-    const std::size_t count = best_j - best_i + 1;
-    if (int(count) < opt.min_points) continue;
-    const std::size_t m = best_i + count / 2;
-    const double median = count % 2 ? z[m] : 0.5 * (z[m - 1] + z[m]);
-    if (float(median) != d.box.z) ++moved;
-    d.box.z = float(median);
-    d.layer = anchors.clamped_layer_of_z(median);
+    std::stable_sort(windows.begin(), windows.end(), [](const Window& a, const Window& b) {
+      const std::size_t ca = a.last - a.first, cb = b.last - b.first;
+      return ca != cb ? ca > cb : a.gap < b.gap;
+    });
+    const Window* cluster = nullptr;
+    for (const Window& w : windows) {
+      const std::size_t count = w.last - w.first + 1;
+      if (opt.max_extent_m > 0) {
+        double u0 = fp[w.first].u, u1 = u0, v0 = fp[w.first].v, v1 = v0;
+        bool compact = true;
+        for (std::size_t i = w.first + 1; i <= w.last && compact; ++i) {
+          u0 = std::min(u0, fp[i].u), u1 = std::max(u1, fp[i].u);
+          v0 = std::min(v0, fp[i].v), v1 = std::max(v1, fp[i].v);
+          compact = std::hypot(u1 - u0, v1 - v0) <= opt.max_extent_m;
+        }
+        if (!compact) continue;
+      }
+      if (opt.guard_ratio >= 0) {
+        const double lo = fp[w.first].z, hi = fp[w.last].z;
+        const auto below = std::lower_bound(fp.begin(), fp.end(), lo - opt.guard_m,
+                                            [](const FootprintPoint& p, double z) { return p.z < z; });
+        const auto above = std::upper_bound(fp.begin(), fp.end(), hi + opt.guard_m,
+                                            [](double z, const FootprintPoint& p) { return z < p.z; });
+        const std::size_t shells = std::size_t(above - below) - count;
+        if (double(shells) > opt.guard_ratio * double(count)) continue;
+      }
+      cluster = &w;
+      break;
+    }
+    if (cluster) {
+      const std::size_t count = cluster->last - cluster->first + 1, m = cluster->first + count / 2;
+      const double median = count % 2 ? fp[m].z : 0.5 * (fp[m - 1].z + fp[m].z);
+      if (float(median) != d.box.z) ++moved;
+      d.box.z = float(median);
+      d.layer = anchors.clamped_layer_of_z(median);
+    } else if (opt.drop_unsupported) {
+      continue;
+    }
+    dets[kept++] = d;
   }
+  dets.resize(kept);
   return moved;
 }
 
 template <class Point>
 int refine_altitude(std::vector<Detection>& dets, const Point* points, std::size_t n, const AnchorConfig& anchors,
                     const AltitudeRefineOptions& opt) {
-  std::vector<double> scratch;
+  AltitudeRefineScratch scratch;
   return refine_altitude(dets, points, n, anchors, opt, scratch);
 }
 
