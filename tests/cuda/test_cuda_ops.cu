@@ -1,7 +1,8 @@
 // The CUDA backend against the CPU backend: every operator, float and __half, both algorithms,
 // both site-count modes, on randomized configurations; poisoned outputs, empty input, the
 // paper's 504 x 504 grid at 5,124 active sites, argument checks, CUDA errors, steady-state
-// allocations and CUDA-graph capture. Exits 77 (skipped) where no GPU is present.
+// allocations and CUDA-graph capture, capped output capacities (max_output_sites, the overflow
+// flag). Exits 77 (skipped) where no GPU is present.
 #define CATCH_CONFIG_RUNNER
 #include <catch2/catch.hpp>
 
@@ -11,6 +12,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <random>
 #include <set>
 #include <string>
@@ -555,6 +557,286 @@ TEMPLATE_TEST_CASE("steady-state calls allocate nothing; a captured graph replay
   cudaGraphDestroy(graph);
   ctx.set_stream(nullptr);
   cudaStreamDestroy(stream);
+}
+
+// ---- capped capacities (ConvOptions / ConcatOptions::max_output_sites) --------------------
+namespace {
+
+// The capacity cases draw from rng() reseeded with this: SCATTERCONV_TEST_SEED, else random;
+// printed. (They come last in the file, so the fixed-seed cases above keep their draws.)
+void reseed_for_capacity_tests() {
+  static const uint32_t seed = [] {
+    const char* env = std::getenv("SCATTERCONV_TEST_SEED");
+    const uint32_t v = env ? uint32_t(std::strtoul(env, nullptr, 10)) : std::random_device{}();
+    std::printf("capacity tests seed: %u (replay: SCATTERCONV_TEST_SEED=%u)\n", v, v);
+    return v;
+  }();
+  rng().seed(seed);
+}
+
+int32_t read_int(const int32_t* p) {
+  int32_t v = 0;
+  SCATTERCONV_CUDA_CHECK(cudaMemcpy(&v, p, sizeof v, cudaMemcpyDeviceToHost));
+  return v;
+}
+void write_int(int32_t* p, int32_t v) {
+  SCATTERCONV_CUDA_CHECK(cudaMemcpy(p, &v, sizeof v, cudaMemcpyHostToDevice));
+}
+
+// The first n sites of t (raster order): what an output capped at n must hold.
+SparseTensor<float> first_sites(const SparseTensor<float>& t, int64_t n) {
+  SparseTensor<float> p = t;
+  p.coords.resize(size_t(n) * 3);
+  p.features.resize(size_t(n) * size_t(t.channels));
+  return p;
+}
+
+// The site grid a correct output index holds for the first n sites of t: row r at site r, -1
+// elsewhere (in particular at the sites that did not fit).
+std::vector<int32_t> expected_index(const SparseTensor<float>& t, int64_t n) {
+  std::vector<int32_t> g(size_t(t.batch) * t.height * t.width, -1);
+  for (int64_t r = 0; r < n; ++r)
+    g[size_t(sc::raster_key(t.coords[3 * r], t.coords[3 * r + 1], t.coords[3 * r + 2], t.height,
+                            t.width))] = int32_t(r);
+  return g;
+}
+
+std::vector<int32_t> download_index(const scu::DeviceSiteIndex& ix) {
+  std::vector<int32_t> g(size_t(ix.cells()));
+  SCATTERCONV_CUDA_CHECK(cudaMemcpy(g.data(), ix.grid.data(), sizeof(int32_t) * g.size(),
+                                    cudaMemcpyDeviceToHost));
+  return g;
+}
+
+template <class T>
+SparseTensor<float> to_float_tensor(const SparseTensor<T>& t) {
+  SparseTensor<float> f;
+  f.batch = t.batch;
+  f.height = t.height;
+  f.width = t.width;
+  f.channels = t.channels;
+  f.coords = t.coords;
+  f.features = to_float(t.features);
+  return f;
+}
+
+template <class T>
+void capped_conv(scu::Context& ctx, Op op, const scu::DeviceSparseTensor<T>& in, const T* w,
+                 const T* b, int cout, const Conv2dParams& p, bool relu, int64_t cap,
+                 int32_t* overflow, int32_t* needed, scu::DeviceSparseTensor<T>& out,
+                 scu::DeviceSiteIndex& index) {
+  scu::ConvOptions o;
+  o.relu = relu;
+  o.output_index = &index;
+  o.max_output_sites = cap;
+  o.overflow = overflow;
+  o.needed_sites = needed;
+  if (op == Op::sparse) scu::sparse_conv2d_into(ctx, in, w, b, cout, p, out, o);
+  else scu::sparse_conv_transpose2d_into(ctx, in, w, b, cout, p, out, o);
+}
+
+// One random sparse / transposed layer under every algorithm: caps that hold the output give
+// the uncapped result; a cap below the count sets the flag, keeps the first cap sites (with
+// their correct values), leaves no row >= cap in the index, and the layers after it (a
+// submanifold conv through that index, a concat) compute on exactly those sites; with host
+// counts a cap below the count throws unless a flag is given.
+template <class T>
+void capped_layer(scu::Context& ctx, Op op) {
+  Conv2dParams p;
+  int h = 0, wd = 0;
+  for (;;) {  // a kernel that fits the grid
+    p = random_params(op);
+    h = uniform_int(5, 36);
+    wd = uniform_int(5, 36);
+    try {
+      if (op == Op::transposed) sc::conv_transpose_output_grid(h, wd, p);
+      else sc::conv_output_grid(h, wd, p);
+      break;
+    } catch (const std::invalid_argument&) {
+    }
+  }
+  const int cin = 8 * uniform_int(1, 4), cout = 8 * uniform_int(1, 4);
+  auto in = random_tensor(uniform_int(1, 2), h, wd, cin, uniform_real(0.05f, 0.4f));
+  auto w = random_vector(size_t(p.kernel_volume()) * cin * cout), bias = random_vector(size_t(cout));
+  auto wsub = random_vector(size_t(9) * cout * cout);
+  if (std::is_same<T, __half>::value) {
+    round_to_half(in.features);
+    round_to_half(w);
+    round_to_half(bias);
+    round_to_half(wsub);
+  }
+  const auto ref = cpu_op(op, in, w, &bias, cout, p, true);
+  const int64_t n = ref.num_sites();
+  const DeviceArray<T> dw(w), db(bias), dwsub(wsub);
+  const auto din = scu::to_device(ctx, convert<T>(in));
+  scu::DeviceBuffer<int32_t> flags;  // [0] overflow, [1] needed sites
+  flags.reserve(2);
+  int32_t* const overflow = flags.data();
+  int32_t* const needed = flags.data() + 1;
+  Conv2dParams same;
+  same.padding = {1, 1};
+  for (auto algo : {scu::Algo::gemm_scatter, scu::Algo::tiled, scu::Algo::gather_gemm, scu::Algo::automatic}) {
+    ctx.algo = algo;
+    INFO(op_name(op) << " algo " << int(algo) << " cin " << cin << " cout " << cout << " k " << p.kernel[0] << "x"
+                     << p.kernel[1] << " s " << p.stride[0] << "," << p.stride[1] << " p " << p.padding[0] << ","
+                     << p.padding[1] << " d " << p.dilation[0] << "," << p.dilation[1] << " grid " << in.batch << "x"
+                     << h << "x" << wd << ": " << in.num_sites() << " input sites, " << n << " output sites");
+    ctx.site_count = scu::SiteCount::device;
+    scu::DeviceSparseTensor<T> out, sub, cat;
+    scu::DeviceSiteIndex index;
+    capped_conv<T>(ctx, op, din, dw.get(), db.get(), cout, p, true, -1, nullptr, nullptr, out, index);
+    const int64_t bound = out.capacity;
+    REQUIRE(bound >= n);
+    // Caps that hold every site: the uncapped result, the flag untouched, the needed count.
+    for (int64_t cap : {n, n + uniform_int(1, 40), bound + 3}) {
+      INFO("cap " << cap << " (bound " << bound << ")");
+      poison(out);
+      write_int(overflow, 0);
+      write_int(needed, -5);
+      capped_conv<T>(ctx, op, din, dw.get(), db.get(), cout, p, true, cap, overflow, needed, out, index);
+      CHECK(out.capacity == std::min(bound, cap));
+      CHECK(out.num_sites == -1);
+      CHECK(read_int(overflow) == 0);
+      CHECK(read_int(needed) == n);
+      check_same(scu::to_host(ctx, out), ref);
+      CHECK(download_index(index) == expected_index(ref, n));
+    }
+    write_int(overflow, 1);  // the flag is only ever set: a fitting call leaves a 1 alone
+    capped_conv<T>(ctx, op, din, dw.get(), db.get(), cout, p, true, n, overflow, nullptr, out, index);
+    CHECK(read_int(overflow) == 1);
+    if (n == 0) continue;
+    // A cap below the count.
+    const int64_t cap = uniform_int(0, int(n) - 1);
+    INFO("cap " << cap << " < " << n << " sites");
+    poison(out);
+    write_int(overflow, 0);
+    write_int(needed, -5);
+    capped_conv<T>(ctx, op, din, dw.get(), db.get(), cout, p, true, cap, overflow, needed, out, index);
+    CHECK(out.capacity == cap);
+    CHECK(read_int(overflow) == 1);
+    CHECK(read_int(needed) == n);
+    CHECK(read_int(out.count.data()) == cap);
+    const auto kept = scu::to_host(ctx, out);
+    check_same(kept, first_sites(ref, cap));
+    const auto grid = download_index(index);
+    CHECK(grid == expected_index(ref, cap));
+    CHECK(*std::max_element(grid.begin(), grid.end()) < cap);
+    // Downstream: a submanifold conv through the capped index and a concat see exactly the
+    // sites that fit (their reference is the CPU on the clamped output as the GPU holds it).
+    const auto keptf = to_float_tensor(kept);
+    scu::ConvOptions so;
+    so.relu = true;
+    scu::submanifold_conv2d_into(ctx, out, index, dwsub.get(), db.get(), cout, same, sub, so);
+    check_same(scu::to_host(ctx, sub), sc::cpu::submanifold_conv2d(keptf, wsub.data(), bias.data(), cout, same, true));
+    scu::sparse_concat_into<T>(ctx, {&out, &out}, cat);
+    CHECK(cat.capacity == std::min<int64_t>(2 * cap, int64_t(ref.batch) * ref.height * ref.width));
+    check_same(scu::to_host(ctx, cat), sc::sparse_concat<float>({&keptf, &keptf}));
+    // Host counts: a cap below the count throws without a flag, clamps with one; a cap that
+    // holds the count is exact.
+    ctx.site_count = scu::SiteCount::host;
+    const char* name = op == Op::sparse ? "cuda::sparse_conv2d" : "cuda::sparse_conv_transpose2d";
+    try {
+      capped_conv<T>(ctx, op, din, dw.get(), db.get(), cout, p, true, cap, nullptr, nullptr, out, index);
+      FAIL_CHECK("no SiteCapacityExceeded for " << n << " sites over a cap of " << cap);
+    } catch (const scu::SiteCapacityExceeded& e) {
+      CHECK(e.sites() == n);
+      CHECK(e.cap() == cap);
+      CHECK(e.op() == name);
+      CHECK_THAT(e.what(), Catch::Contains(std::string(name) + ": " + std::to_string(n) +
+                                           " output sites exceed max_output_sites = " + std::to_string(cap)));
+    }
+    write_int(overflow, 0);
+    capped_conv<T>(ctx, op, din, dw.get(), db.get(), cout, p, true, cap, overflow, nullptr, out, index);
+    CHECK(out.num_sites == cap);
+    CHECK(index.num_sites == cap);
+    CHECK(read_int(overflow) == 1);
+    check_same(scu::to_host(ctx, out), first_sites(ref, cap));
+    CHECK(download_index(index) == expected_index(ref, cap));
+    capped_conv<T>(ctx, op, din, dw.get(), db.get(), cout, p, true, n, nullptr, needed, out, index);
+    CHECK(out.num_sites == n);
+    CHECK(read_int(needed) == n);
+    check_same(scu::to_host(ctx, out), ref);
+  }
+  // Refused: a cap with device counts but no flag, a cap below -1.
+  ctx.site_count = scu::SiteCount::device;
+  scu::DeviceSparseTensor<T> out;
+  scu::DeviceSiteIndex index;
+  CHECK_THROWS_WITH(capped_conv<T>(ctx, op, din, dw.get(), db.get(), cout, p, true, n, nullptr, nullptr, out, index),
+                    Catch::Contains("with SiteCount::device needs an overflow flag"));
+  CHECK_THROWS_AS(capped_conv<T>(ctx, op, din, dw.get(), db.get(), cout, p, true, n, nullptr, nullptr, out, index),
+                  std::invalid_argument);
+  CHECK_THROWS_WITH(capped_conv<T>(ctx, op, din, dw.get(), db.get(), cout, p, true, -2, overflow, nullptr, out, index),
+                    Catch::Contains("max_output_sites = -2 must be >= 0, or -1 for no cap"));
+  ctx.algo = scu::Algo::automatic;
+  ctx.site_count = scu::SiteCount::host;
+}
+
+}  // namespace
+
+TEMPLATE_TEST_CASE("a capped output capacity: exact when the sites fit, flagged and clamped when not",
+                   "[cuda][capacity]", float, __half) {
+  reseed_for_capacity_tests();
+  scu::Context ctx;
+  for (int i = 0; i < 4; ++i) {
+    capped_layer<TestType>(ctx, Op::sparse);
+    capped_layer<TestType>(ctx, Op::transposed);
+  }
+}
+
+TEMPLATE_TEST_CASE("a capped concat: exact when the union fits, flagged and clamped when not", "[cuda][capacity]",
+                   float, __half) {
+  reseed_for_capacity_tests();
+  scu::Context ctx;
+  for (int i = 0; i < 4; ++i) {
+    const int b = uniform_int(1, 2), h = uniform_int(4, 30), w = uniform_int(4, 30);
+    auto x = random_tensor(b, h, w, uniform_int(1, 9), uniform_real(0.05f, 0.4f));
+    auto y = random_tensor(b, h, w, uniform_int(1, 9), uniform_real(0.05f, 0.4f));
+    if (std::is_same<TestType, __half>::value) {
+      round_to_half(x.features);
+      round_to_half(y.features);
+    }
+    const auto ref = sc::sparse_concat<float>({&x, &y});
+    const int64_t n = ref.num_sites();
+    INFO("concat of " << x.num_sites() << " and " << y.num_sites() << " sites: " << n);
+    const auto dx = scu::to_device(ctx, convert<TestType>(x)), dy = scu::to_device(ctx, convert<TestType>(y));
+    scu::DeviceBuffer<int32_t> flags;
+    flags.reserve(2);
+    scu::DeviceSparseTensor<TestType> out;
+    scu::DeviceSiteIndex index;
+    scu::ConcatOptions o;
+    o.overflow = flags.data();
+    o.needed_sites = flags.data() + 1;
+    ctx.site_count = scu::SiteCount::device;
+    for (int64_t cap : {n, int64_t(uniform_int(0, int(n) - 1))}) {
+      INFO("cap " << cap);
+      o.max_output_sites = cap;
+      scu::sparse_concat_into<TestType>(ctx, {&dx, &dy}, out, &index, {}, o);
+      poison(out);
+      write_int(o.overflow, 0);
+      write_int(o.needed_sites, -5);
+      scu::sparse_concat_into<TestType>(ctx, {&dx, &dy}, out, &index, {}, o);
+      CHECK(out.capacity == cap);
+      CHECK(read_int(o.overflow) == (cap < n ? 1 : 0));
+      CHECK(read_int(o.needed_sites) == n);
+      check_same(scu::to_host(ctx, out), first_sites(ref, cap));
+      CHECK(download_index(index) == expected_index(ref, cap));
+    }
+    ctx.site_count = scu::SiteCount::host;
+    scu::ConcatOptions no_flag;
+    no_flag.max_output_sites = n - 1;
+    CHECK_THROWS_AS(scu::sparse_concat_into<TestType>(ctx, {&dx, &dy}, out, &index, {}, no_flag),
+                    scu::SiteCapacityExceeded);
+    CHECK_THROWS_WITH(scu::sparse_concat_into<TestType>(ctx, {&dx, &dy}, out, &index, {}, no_flag),
+                      Catch::Contains("cuda::sparse_concat: " + std::to_string(n) +
+                                      " output sites exceed max_output_sites = " + std::to_string(n - 1)));
+    no_flag.max_output_sites = n;
+    scu::sparse_concat_into<TestType>(ctx, {&dx, &dy}, out, &index, {}, no_flag);
+    CHECK(out.num_sites == n);
+    check_same(scu::to_host(ctx, out), ref);
+    ctx.site_count = scu::SiteCount::device;
+    CHECK_THROWS_WITH(scu::sparse_concat_into<TestType>(ctx, {&dx, &dy}, out, &index, {}, no_flag),
+                      Catch::Contains("needs an overflow flag"));
+  }
 }
 
 int main(int argc, char** argv) {

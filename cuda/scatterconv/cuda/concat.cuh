@@ -4,6 +4,8 @@
 // kernel through each input's site index, each output element written once.
 #pragma once
 
+#include <algorithm>
+#include <cstdint>
 #include <vector>
 
 #include "scatterconv/cuda/context.cuh"
@@ -45,12 +47,23 @@ __global__ void concat_gather_kernel(ConcatArgs<T> a, int64_t rows) {
 
 }  // namespace detail
 
+// A capped capacity for the concat's output, with the contract of ConvOptions' fields of the
+// same names (docs/cuda.md, "A capped capacity"). The bound is the inputs' capacities summed,
+// at most the grid: where the inputs overlap (upsampled maps of one scene) the union is far
+// smaller, and its own cap is what keeps the layers after it small.
+struct ConcatOptions {
+  int64_t max_output_sites = -1;
+  int32_t* overflow = nullptr;
+  int32_t* needed_sites = nullptr;
+};
+
 // input_indices: optional, one per input (each describing that input's sites); built into the
 // context's workspace where null. output_index, when given, receives the output's index.
 template <class T>
 void sparse_concat_into(Context& ctx, const std::vector<const DeviceSparseTensor<T>*>& inputs,
                         DeviceSparseTensor<T>& out, DeviceSiteIndex* output_index = nullptr,
-                        const std::vector<const DeviceSiteIndex*>& input_indices = {}) {
+                        const std::vector<const DeviceSiteIndex*>& input_indices = {},
+                        const ConcatOptions& options = {}) {
   constexpr const char* op = "cuda::sparse_concat";
   using scatterconv::detail::fail;
   if (inputs.empty()) fail(op, "inputs is empty");
@@ -80,13 +93,16 @@ void sparse_concat_into(Context& ctx, const std::vector<const DeviceSparseTensor
   const int64_t cells = int64_t(f.batch) * f.height * f.width;
   detail::check_cells(op, cells);
   a.total = a.offset[a.n];
-  out.shape(f.batch, f.height, f.width, a.total, std::min(cap, cells));
+  out.shape(f.batch, f.height, f.width, a.total,
+            detail::capped_capacity(ctx, op, std::min(cap, cells), options.max_output_sites,
+                                    options.overflow));
   DeviceSiteIndex& index = output_index ? *output_index : ctx.ws.out_index;
   index.shape(f.batch, f.height, f.width);
   detail::begin_marks(ctx, cells);
   TapGeometry same{1, 1, 1, 1, 0, 0, 1, 1, f.height, f.width, ConvDirection::forward};
   for (const auto* t : inputs) detail::mark_reached(ctx, *t, same);
-  detail::finish_marks(ctx, index, out);
+  const int64_t sites = detail::finish_marks(ctx, index, out, options.overflow, options.needed_sites);
+  detail::check_fits(op, sites, out.capacity, options.max_output_sites, options.overflow);
   while (ctx.ws.extra_index.size() < inputs.size())
     ctx.ws.extra_index.push_back(std::make_unique<DeviceSiteIndex>());
   for (size_t i = 0; i < inputs.size(); ++i) {

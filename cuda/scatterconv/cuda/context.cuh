@@ -63,6 +63,7 @@ struct Workspace {
   DeviceSiteIndex in_index, out_index;  // indices built for callers that pass none
   std::vector<std::unique_ptr<DeviceSiteIndex>> extra_index;  // sparse_concat inputs
   PinnedBuffer<int32_t> host_count;     // SiteCount::host: the count copied back
+  DeviceBuffer<int32_t> site_total;     // SiteCount::host: a site pass's count before the capacity
 };
 }  // namespace detail
 
@@ -85,6 +86,7 @@ class Context {
     SCATTERCONV_CUBLAS_CHECK(cublasSetWorkspace(cublas_, ws.cublas.data(), ws.cublas.capacity()));
 #endif
     ws.host_count.reserve(1);
+    ws.site_total.reserve(1);
   }
   Context(const Context&) = delete;
   Context& operator=(const Context&) = delete;

@@ -33,6 +33,19 @@ struct ConvOptions {
   // sparse / transposed: receives the output's site index, for the submanifold layers that
   // follow. The context's workspace holds it when null.
   DeviceSiteIndex* output_index = nullptr;
+  // sparse / transposed: a cap on the output's capacity, -1 for none (the bound of
+  // output_capacity, as without the option). A speculative capacity: kernels, cuBLAS GEMMs and
+  // buffers downstream are sized by it, not by the worst case. The output keeps its first
+  // min(bound, cap) sites in raster order; sites past that get -1 in the output index and no
+  // row, the device count is clamped to the capacity and *overflow is set (docs/cuda.md, "A
+  // capped capacity"). With SiteCount::host and no overflow flag, more sites than the cap throw
+  // SiteCapacityExceeded; with SiteCount::device a cap needs an overflow flag.
+  int64_t max_output_sites = -1;
+  // Device int set to 1 when the output had more sites than its capacity; never cleared by the
+  // operators (clear it before the calls it should watch; one flag may watch several).
+  int32_t* overflow = nullptr;
+  // Device int receiving the output's site count before the cap: what a capacity must hold.
+  int32_t* needed_sites = nullptr;
 };
 
 namespace detail {
@@ -64,11 +77,10 @@ void check_device_args(Context& ctx, const char* op, const DeviceSparseTensor<T>
 // How a layer's products are computed (Context::algo resolved for one layer).
 enum class Path { tiled, gather_gemm, gemm_scatter };
 
-// Algo::automatic, from the measurements in docs/cuda.md (H200 run 1): the one-to-one scatters
-// (1x1 kernels, transposed kernel == stride) are a GEMM and a store, which gemm_scatter does with
-// no atomics; fp32 FFMA tiles win only at small channel counts (cuBLAS' fp32 GEMM beats them
-// from 64 x 64 on); fp16 tensor-core tiles win everywhere but the 256-channel sparse conv.
-// The gather_gemm choice below was made before that path had run on a GPU (docs/cuda.md).
+// Algo::automatic, from the measurements in docs/cuda.md (H200 run 1, H100 run 3): the one-to-one
+// scatters (1x1 kernels, transposed kernel == stride) are a GEMM and a store, which gemm_scatter
+// does with no atomics; fp32 FFMA tiles win only at small channel counts (cuBLAS' fp32 GEMM beats
+// them from 64 x 64 submanifold and 32 x 32 sparse on); fp16 tensor-core tiles win below 256 x 256.
 template <class T>
 Path choose_path(const Context& ctx, const TapGeometry& g, int cin, int cout, bool submanifold) {
   if (ctx.algo == Algo::gemm_scatter) return Path::gemm_scatter;
@@ -77,10 +89,13 @@ Path choose_path(const Context& ctx, const TapGeometry& g, int cin, int cout, bo
   if (!ok) return Path::gemm_scatter;  // documented: falls back where the tiled kernels do not apply
   if (ctx.algo == Algo::tiled) return Path::tiled;
   if (scatter_is_one_to_one(g)) return Path::gemm_scatter;
+  // Run 3 (H100, 5,124 sites, docs/cuda.md): fp32 tiles lose to gather_gemm's SGEMM from 64 x 64
+  // submanifold and to gemm_scatter from 32 x 32 sparse on; fp16 tiles lose to gather_gemm at
+  // 256 x 256 submanifold and to gemm_scatter at 256 x 256 sparse.
   const int64_t work = int64_t(cin) * cout;
   const bool tiles_win = std::is_same<T, __half>::value
-                             ? submanifold || work < 256 * 256
-                             : (submanifold ? work <= 64 * 64 : work <= 32 * 32);
+                             ? work < 256 * 256
+                             : (submanifold ? work <= 32 * 32 : work <= 16 * 16);
   if (tiles_win) return Path::tiled;
   // Otherwise one cuBLAS GEMM: over the output rows (gather_gemm) where there are no more
   // output than input sites (submanifold, downsampling), over the input rows with the atomic
@@ -105,13 +120,15 @@ const DeviceSiteIndex& input_index_for(Context& ctx, const DeviceSparseTensor<T>
   return ctx.ws.in_index;
 }
 
-// Products of in's sites scattered to the sites of out_index (out already holds coords/count).
-// in_index is needed by the tiled and gather_gemm paths.
+// Products of in's sites scattered to the sites of out_index (out already holds coords/count,
+// or, with copy_from_input (submanifold), takes in's). in_index is needed by the tiled and
+// gather_gemm paths. (copy_from_input was once the output's coords pointer doubling as the flag:
+// null for an output of capacity 0, so such an output never got its count.)
 template <class T>
 void conv_products(Context& ctx, const DeviceSparseTensor<T>& in, const T* weight, const T* bias,
                    int cout, const TapGeometry& g, const DeviceSiteIndex& out_index,
                    const DeviceSiteIndex* in_index, Path path, DeviceSparseTensor<T>& out,
-                   bool relu, int32_t* copy_coords_from_input) {
+                   bool relu, bool copy_from_input) {
   const int64_t out_rows = out.rows();
   if (path == Path::tiled) {
     TiledArgs<T> a{};
@@ -120,25 +137,25 @@ void conv_products(Context& ctx, const DeviceSparseTensor<T>& in, const T* weigh
     a.in_index = in_index->grid.data();
     a.in_h = in.height;
     a.in_w = in.width;
-    a.out_coords = copy_coords_from_input ? in.coords.data() : out.coords.data();
-    a.out_count = copy_coords_from_input ? in.count.data() : out.count.data();
+    a.out_coords = copy_from_input ? in.coords.data() : out.coords.data();
+    a.out_count = copy_from_input ? in.count.data() : out.count.data();
     a.inv = inverse_geometry(g, in.height, in.width);
     a.w = weight;
     a.bias = bias;
     a.cout = cout;
     a.relu = relu;
     a.out = out.features.data();
-    a.copy_coords = copy_coords_from_input;
-    a.copy_count = copy_coords_from_input ? out.count.data() : nullptr;
+    a.copy_coords = copy_from_input ? out.coords.data() : nullptr;
+    a.copy_count = copy_from_input ? out.count.data() : nullptr;
     a.pipeline = ctx.tiled_pipeline;
     if (out_rows == 0) {
-      if (copy_coords_from_input) set_device_count(ctx, out.count.data(), 0);
+      if (copy_from_input) set_device_count(ctx, out.count.data(), 0);
       return;
     }
     tiled_conv(ctx, a, out_rows);
     return;
   }
-  if (copy_coords_from_input) {
+  if (copy_from_input) {
     cudaStream_t s = ctx.stream();
     if (in.rows() > 0)
       SCATTERCONV_CUDA_CHECK(cudaMemcpyAsync(out.coords.data(), in.coords.data(),
@@ -168,14 +185,17 @@ void sparse_like_conv(Context& ctx, const char* op, const DeviceSparseTensor<T>&
   const auto g = TapGeometry::make(params, grid[0], grid[1], dir);
   check_cells(op, int64_t(in.batch) * grid[0] * grid[1]);
   check_cells(op, int64_t(in.batch) * in.height * in.width);
-  out.shape(in.batch, grid[0], grid[1], cout, output_capacity(in.rows(), in.batch, g));
+  const int64_t capacity = capped_capacity(ctx, op, output_capacity(in.rows(), in.batch, g),
+                                           opt.max_output_sites, opt.overflow);
+  out.shape(in.batch, grid[0], grid[1], cout, capacity);
   DeviceSiteIndex& out_index = opt.output_index ? *opt.output_index : ctx.ws.out_index;
   if (opt.input_index == &out_index) fail(op, "output_index must not be the input_index");
   const Path path = choose_path<T>(ctx, g, in.channels, cout, false);
   const DeviceSiteIndex* in_index =
       path != Path::gemm_scatter ? &input_index_for(ctx, in, opt, op) : nullptr;
-  reached_sites(ctx, in, g, out, out_index);
-  conv_products(ctx, in, weight, bias, cout, g, out_index, in_index, path, out, opt.relu, nullptr);
+  const int64_t sites = reached_sites(ctx, in, g, out, out_index, opt.overflow, opt.needed_sites);
+  check_fits(op, sites, out.capacity, opt.max_output_sites, opt.overflow);
+  conv_products(ctx, in, weight, bias, cout, g, out_index, in_index, path, out, opt.relu, false);
 }
 
 }  // namespace detail
@@ -254,7 +274,7 @@ void submanifold_conv2d_into(Context& ctx, const DeviceSparseTensor<T>& input,
   output.num_sites = input.num_sites;
   const detail::Path path = detail::choose_path<T>(ctx, g, input.channels, out_channels, true);
   detail::conv_products(ctx, input, weight, bias, out_channels, g, index, &index, path, output,
-                        options.relu, output.coords.data());
+                        options.relu, true);
 }
 
 template <class T>

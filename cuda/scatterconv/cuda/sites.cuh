@@ -13,10 +13,13 @@
 #include <algorithm>
 #include <climits>
 #include <cstdint>
+#include <stdexcept>
+#include <string>
 
 #include "scatterconv/conv_params.hpp"
 #include "scatterconv/cuda/context.cuh"
 #include "scatterconv/cuda/tensor.cuh"
+#include "scatterconv/detail/check.hpp"
 #include "scatterconv/tap_geometry.hpp"
 
 namespace scatterconv::cuda {
@@ -55,16 +58,25 @@ __global__ void mark_reached_kernel(const int32_t* __restrict__ coords,
 }
 
 // index holds the exclusive scan of mask; turns it into rows (-1 where inactive), writes the
-// active sites' coords and the count.
+// active sites' coords and the count. Only the first `capacity` sites (raster order) fit the
+// output: the others get -1 in the index and no coords, the count is clamped to the capacity
+// and *overflow is set, so that no later kernel indexes past the output's buffers and the
+// caller learns the output is incomplete. total (optional) receives the unclamped count.
 template <int = 0>
 __global__ void compact_sites_kernel(const int32_t* __restrict__ mask, int32_t* __restrict__ index,
-                                     int64_t cells, int height, int width,
-                                     int32_t* __restrict__ coords, int32_t* __restrict__ count) {
+                                     int64_t cells, int height, int width, int64_t capacity,
+                                     int32_t* __restrict__ coords, int32_t* __restrict__ count,
+                                     int32_t* __restrict__ total, int32_t* __restrict__ overflow) {
   const int64_t k = int64_t(blockIdx.x) * blockDim.x + threadIdx.x;
   if (k >= cells) return;
   const int32_t m = mask[k], row = index[k];
-  if (k == cells - 1) *count = row + m;
-  if (m) {
+  if (k == cells - 1) {
+    const int64_t n = int64_t(row) + m;
+    *count = int32_t(n < capacity ? n : capacity);
+    if (total) *total = int32_t(n);
+    if (overflow && n > capacity) *overflow = 1;
+  }
+  if (m && row < capacity) {
     const int64_t plane = int64_t(height) * width, yx = k % plane;
     coords[3 * int64_t(row)] = int32_t(k / plane);
     coords[3 * int64_t(row) + 1] = int32_t(yx / width);
@@ -103,6 +115,51 @@ inline void check_cells(const char* op, int64_t cells) {
 
 }  // namespace detail
 
+// An operator with SiteCount::host found more output sites than its max_output_sites (a
+// capped capacity, ConvOptions / ConcatOptions) and was given no overflow flag through which
+// to report an output clamped to the cap.
+class SiteCapacityExceeded : public std::runtime_error {
+ public:
+  SiteCapacityExceeded(const char* op, int64_t sites, int64_t cap)
+      : std::runtime_error(scatterconv::detail::concat(
+            "scatterconv::", op, ": ", sites, " output sites exceed max_output_sites = ", cap,
+            " (give an overflow flag to accept an output clamped to the cap)")),
+        op_(op),
+        sites_(sites),
+        cap_(cap) {}
+  const std::string& op() const { return op_; }
+  int64_t sites() const { return sites_; }
+  int64_t cap() const { return cap_; }
+
+ private:
+  std::string op_;
+  int64_t sites_, cap_;
+};
+
+namespace detail {
+
+// The capacity of an output whose bound is `bound` under max_output_sites = cap (-1: none).
+// With SiteCount::device the host never sees the count, so a cap needs an overflow flag.
+inline int64_t capped_capacity(const Context& ctx, const char* op, int64_t bound, int64_t cap,
+                               const int32_t* overflow) {
+  if (cap < -1)
+    scatterconv::detail::fail(op, "max_output_sites = ", cap, " must be >= 0, or -1 for no cap");
+  if (cap >= 0 && ctx.site_count == SiteCount::device && !overflow)
+    scatterconv::detail::fail(op, "max_output_sites = ", cap,
+                              " with SiteCount::device needs an overflow flag: the host never "
+                              "sees the count");
+  return cap >= 0 ? std::min(bound, cap) : bound;
+}
+
+// After a site pass with SiteCount::host (sites >= 0): more sites than the capacity are an
+// error unless an overflow flag reports them. (Without a cap the bound always holds them.)
+inline void check_fits(const char* op, int64_t sites, int64_t capacity, int64_t cap,
+                       const int32_t* overflow) {
+  if (sites > capacity && !overflow) throw SiteCapacityExceeded(op, sites, cap);
+}
+
+}  // namespace detail
+
 // The site index of a tensor's sites: -1 everywhere, then each site's row. Two kernels, no sync.
 template <class T>
 void build_site_index(Context& ctx, const DeviceSparseTensor<T>& t, DeviceSiteIndex& index) {
@@ -123,8 +180,10 @@ namespace detail {
 
 // Output-site passes: begin_marks clears the mask of an output grid, mark_reached marks what
 // an input's sites reach through g, finish_marks scans and compacts into index, out.coords and
-// out.count. With SiteCount::host the count is copied back (one synchronisation) into
-// out.num_sites and index.num_sites; with SiteCount::device both are -1.
+// out.count (at most out.capacity sites: see compact_sites_kernel; overflow and total are
+// optional device ints). With SiteCount::host the unclamped count is copied back (one
+// synchronisation): out.num_sites and index.num_sites get it clamped to the capacity and it is
+// returned. With SiteCount::device both are -1 and so is the return value.
 inline void begin_marks(Context& ctx, int64_t cells) {
   ctx.ws.mask.reserve(size_t(cells));
   SCATTERCONV_CUDA_CHECK(
@@ -141,9 +200,12 @@ void mark_reached(Context& ctx, const DeviceSparseTensor<T>& in, const TapGeomet
 }
 
 template <class U>
-void finish_marks(Context& ctx, DeviceSiteIndex& index, DeviceSparseTensor<U>& out) {
+int64_t finish_marks(Context& ctx, DeviceSiteIndex& index, DeviceSparseTensor<U>& out,
+                     int32_t* overflow = nullptr, int32_t* total = nullptr) {
   const int64_t cells = index.cells();
   cudaStream_t s = ctx.stream();
+  const bool host = ctx.site_count == SiteCount::host;
+  if (host && !total) total = ctx.ws.site_total.data();
   size_t tmp = 0;
   SCATTERCONV_CUDA_CHECK(cub::DeviceScan::ExclusiveSum(nullptr, tmp, ctx.ws.mask.data(),
                                                        index.grid.data(), int(cells), s));
@@ -152,22 +214,25 @@ void finish_marks(Context& ctx, DeviceSiteIndex& index, DeviceSparseTensor<U>& o
                                                        ctx.ws.mask.data(), index.grid.data(),
                                                        int(cells), s));
   compact_sites_kernel<0><<<blocks_for(cells), kThreads, 0, s>>>(
-      ctx.ws.mask.data(), index.grid.data(), cells, index.height, index.width, out.coords.data(),
-      out.count.data());
+      ctx.ws.mask.data(), index.grid.data(), cells, index.height, index.width, out.capacity,
+      out.coords.data(), out.count.data(), total, overflow);
   SCATTERCONV_CUDA_CHECK_LAUNCH("compact_sites_kernel");
-  out.num_sites = ctx.site_count == SiteCount::host ? read_count(ctx, out.count.data()) : -1;
+  const int64_t n = host ? read_count(ctx, total) : -1;
+  out.num_sites = host ? std::min(n, out.capacity) : -1;
   index.num_sites = out.num_sites;
+  return n;
 }
 
-// The output sites of a sparse / transposed convolution; out must already be shaped with a
-// capacity bound.
+// The output sites of a sparse / transposed convolution; out must already be shaped with its
+// capacity (the bound, or less with ConvOptions::max_output_sites). Returns finish_marks'.
 template <class T, class U>
-void reached_sites(Context& ctx, const DeviceSparseTensor<T>& in, const TapGeometry& g,
-                   DeviceSparseTensor<U>& out, DeviceSiteIndex& index) {
+int64_t reached_sites(Context& ctx, const DeviceSparseTensor<T>& in, const TapGeometry& g,
+                      DeviceSparseTensor<U>& out, DeviceSiteIndex& index,
+                      int32_t* overflow = nullptr, int32_t* total = nullptr) {
   index.shape(in.batch, g.out_height, g.out_width);
   begin_marks(ctx, index.cells());
   mark_reached(ctx, in, g);
-  finish_marks(ctx, index, out);
+  return finish_marks(ctx, index, out, overflow, total);
 }
 
 }  // namespace detail

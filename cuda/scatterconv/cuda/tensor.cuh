@@ -10,6 +10,7 @@
 
 #include "scatterconv/cuda/buffer.cuh"
 #include "scatterconv/cuda/context.cuh"
+#include "scatterconv/detail/check.hpp"
 #include "scatterconv/convert.hpp"
 #include "scatterconv/dense_tensor.hpp"
 #include "scatterconv/sparse_tensor.hpp"
@@ -121,6 +122,12 @@ SparseTensor<T> to_host(Context& ctx, const DeviceSparseTensor<T>& dev) {
   host.width = dev.width;
   host.channels = dev.channels;
   const int64_t n = dev.count_on_host() ? dev.num_sites : detail::read_count(ctx, dev.count.data());
+  // A count the buffers cannot hold is a broken tensor: say so instead of copying past them.
+  if (n < 0 || n > dev.capacity || size_t(n) * 3 > dev.coords.capacity() ||
+      size_t(n) * size_t(dev.channels) > dev.features.capacity())
+    scatterconv::detail::fail("cuda::to_host", "the tensor's ", dev.count_on_host() ? "host" : "device",
+                              " count ", n, " does not fit its capacity ", dev.capacity, " (buffers of ",
+                              dev.coords.capacity() / 3, " sites)");
   host.coords.resize(size_t(n) * 3);
   host.features.resize(size_t(n) * size_t(dev.channels));
   if (n > 0) {
