@@ -49,9 +49,7 @@ const std::vector<std::vector<DetectorPoint>>& frames() {
       f.push_back(std::move(p));
     } else {
       try {
-        split_las_file(las, FrameSplitter::Options{}, [&](Frame&& fr) {
-          if (!fr.points.empty()) f.push_back(std::move(fr.points));
-        });
+        f = las_frames_with_points(las);
       } catch (const std::exception& e) {
         std::fprintf(stderr, "bench_detector: %s\n", e.what());
         std::exit(2);

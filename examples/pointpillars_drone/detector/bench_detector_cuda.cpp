@@ -1,11 +1,15 @@
-// The whole detector on the GPU per Avia-like 100 ms frame (24,000 returns of the synthetic
-// ray-cast scene of examples/common/synthetic_sites.hpp), by stage: point upload, the CUDA
-// pillarizer, the network (PFN .. head + candidate selection; a CUDA graph replay, or eager
-// launches), the candidate download, and the CPU's decode + NMS; fp32 and fp16; the sparse
-// backbone against the same weights run densely; the in-graph pillarizer against
-// PillarizerCuda (docs/network.md, "Measured").
+// The whole detector on the GPU per 100 ms frame, by stage: point upload, the CUDA pillarizer,
+// the network (PFN .. head + candidate selection; a CUDA graph replay, or eager launches), the
+// candidate download, and the CPU's decode + NMS; fp32 and fp16; the sparse backbone against
+// the same weights run densely; the graph with speculative site capacities against the graph
+// at the bounds; the in-graph pillarizer against PillarizerCuda (docs/network.md, "Measured").
+// Frames: by default 8 Avia-like frames of the synthetic ray-cast scene of
+// examples/common/synthetic_sites.hpp (--points returns each), replayed in turn; with --las
+// the 100 ms frames with points of a LAS file (the CPU benchmark's reader, las_frames.hpp),
+// replayed in turn, with the pillars of each frame printed.
 //
-//   bench_detector_cuda [--weights FILE] [--frames N] [--points N] [--score-threshold S] [--json FILE]
+//   bench_detector_cuda [--weights FILE] [--las FILE] [--frames N] [--points N] [--score-threshold S]
+//                       [--json FILE]
 //
 // Without --weights: a random-weight model of the default config (random_model.hpp). With
 // random weights many anchors pass the score threshold, so the download and NMS times are
@@ -17,6 +21,7 @@
 #include <cstdlib>
 #include <fstream>
 #include <random>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -24,6 +29,7 @@
 
 #include "../../common/synthetic_sites.hpp"
 #include "pointpillars_drone/detector/detector.hpp"
+#include "pointpillars_drone/frames/las_frames.hpp"
 #include "pointpillars_drone/network/random_model.hpp"
 
 using namespace scatterconv::drone;
@@ -32,8 +38,16 @@ namespace {
 
 [[noreturn]] void usage(const std::string& msg) {
   std::fprintf(stderr,
-               "bench_detector_cuda: %s\nusage: bench_detector_cuda [--weights FILE] [--frames N] [--points N] "
-               "[--score-threshold S] [--json FILE]\n",
+               "bench_detector_cuda: %s\n"
+               "usage: bench_detector_cuda [--weights FILE] [--las FILE] [--frames N] [--points N] "
+               "[--score-threshold S] [--json FILE]\n"
+               "  --weights FILE        safetensors model (default: a random model of the default config, seed 1)\n"
+               "  --las FILE            replay the 100 ms frames with points of this LAS file (pillars per frame\n"
+               "                        printed) instead of 8 synthetic Avia-like frames\n"
+               "  --frames N            timed frames per mode, after a warm-up of every frame once (at least 10; default 100)\n"
+               "  --points N            returns per synthetic frame (default 24000; not with --las)\n"
+               "  --score-threshold S   the post-processing threshold (default: the model's)\n"
+               "  --json FILE           also write the results as JSON\n",
                msg.c_str());
   std::exit(2);
 }
@@ -51,6 +65,12 @@ std::vector<DetectorPoint> avia_frame(uint64_t seed, int n) {
 struct Stats {
   double median = 0, mean = 0, p90 = 0, min = 0;
 };
+int64_t median_of(std::vector<int64_t> v) {
+  if (v.empty()) return 0;
+  std::sort(v.begin(), v.end());
+  return v[v.size() / 2];
+}
+
 Stats stats_of(std::vector<double> v) {
   Stats s;
   if (v.empty()) return s;
@@ -66,8 +86,9 @@ Stats stats_of(std::vector<double> v) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  std::string weights, json_out;
+  std::string weights, json_out, las;
   int frames = 100, points = 24000;
+  bool points_given = false;
   double score_threshold = NAN;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
@@ -77,12 +98,14 @@ int main(int argc, char** argv) {
     };
     if (a == "--weights") weights = value();
     else if (a == "--frames") frames = std::max(1, std::atoi(value().c_str()));
-    else if (a == "--points") points = std::max(0, std::atoi(value().c_str()));
+    else if (a == "--las") las = value();
+    else if (a == "--points") points = std::max(0, std::atoi(value().c_str())), points_given = true;
     else if (a == "--score-threshold") score_threshold = std::atof(value().c_str());
     else if (a == "--json") json_out = value();
     else if (a == "--help" || a == "-h") usage("the whole detector per frame on the GPU, by stage");
     else usage("unknown option " + a);
   }
+  if (!las.empty() && points_given) usage("--points is for the synthetic frames, not with --las");
   std::string why;
   if (cuda_device_count(&why) == 0) {
     std::fprintf(stderr, "bench_detector_cuda: %s\n", why.c_str());
@@ -96,13 +119,33 @@ int main(int argc, char** argv) {
     const Network cpu(file);
     PostprocessConfig post = postprocess_config(cpu.config());
     if (!std::isnan(score_threshold)) post.post.score_threshold = score_threshold;
-    // Eight different frames, replayed in turn (inputs do not all sit in the cache).
+    // The frames, replayed in turn: eight different synthetic ones (inputs do not all sit in
+    // the cache), or the LAS file's.
     std::vector<std::vector<DetectorPoint>> scenes;
-    for (int s = 0; s < 8; ++s) scenes.push_back(avia_frame(3 + uint64_t(s), points));
+    if (las.empty()) {
+      for (int s = 0; s < 8; ++s) scenes.push_back(avia_frame(3 + uint64_t(s), points));
+    } else {
+      scenes = las_frames_with_points(las);
+      if (scenes.empty()) throw std::runtime_error(las + " has no frame with points");
+    }
+    // Pillars per frame, from the CPU Pillarizer (the GPU pillarizers' counts are its, bit for bit).
+    std::vector<int64_t> scene_points, scene_pillars;
+    {
+      Pillarizer pz(cpu.config().pillars);
+      Pillars pl;
+      for (const auto& sc : scenes) {
+        pz.run(sc.data(), int64_t(sc.size()), pl);
+        scene_points.push_back(int64_t(sc.size()));
+        scene_pillars.push_back(pl.num_pillars());
+      }
+    }
 
     nlohmann::json report;
     report["model"] = file.name();
-    report["points_per_frame"] = points;
+    report["source"] = las.empty() ? "synthetic" : las;
+    report["scenes"] = scenes.size();
+    report["points_per_scene"] = scene_points;
+    report["pillars_per_scene"] = scene_pillars;
     report["frames"] = frames;
     report["score_threshold"] = post.post.score_threshold;
     std::string device;
@@ -112,16 +155,19 @@ int main(int argc, char** argv) {
       BackboneMode backbone;
       bool graph;
       PillarizerMode pillarizer;
+      bool speculative;  // CudaNetworkOptions::speculative_capacities
     };
     const auto sparse = BackboneMode::sparse, dense = BackboneMode::dense;
     const auto in_graph = PillarizerMode::in_graph, thrust = PillarizerMode::thrust;
-    const Mode modes[] = {{"sparse graph", Precision::fp16, sparse, true, in_graph},
-                          {"sparse graph, thrust pillarizer", Precision::fp16, sparse, true, thrust},
-                          {"sparse eager", Precision::fp16, sparse, false, in_graph},
-                          {"dense graph", Precision::fp16, dense, true, in_graph},
-                          {"sparse graph", Precision::fp32, sparse, true, in_graph},
-                          {"sparse eager", Precision::fp32, sparse, false, in_graph},
-                          {"dense graph", Precision::fp32, dense, true, in_graph}};
+    const Mode modes[] = {{"sparse graph", Precision::fp16, sparse, true, in_graph, true},
+                          {"sparse graph, bound capacities", Precision::fp16, sparse, true, in_graph, false},
+                          {"sparse graph, thrust pillarizer", Precision::fp16, sparse, true, thrust, true},
+                          {"sparse eager", Precision::fp16, sparse, false, in_graph, true},
+                          {"dense graph", Precision::fp16, dense, true, in_graph, true},
+                          {"sparse graph", Precision::fp32, sparse, true, in_graph, true},
+                          {"sparse graph, bound capacities", Precision::fp32, sparse, true, in_graph, false},
+                          {"sparse eager", Precision::fp32, sparse, false, in_graph, true},
+                          {"dense graph", Precision::fp32, dense, true, in_graph, true}};
     std::vector<std::string> rows;
     for (const Mode& m : modes) {
       CudaNetworkOptions o;
@@ -129,16 +175,23 @@ int main(int argc, char** argv) {
       o.backbone = m.backbone;
       o.graph = m.graph;
       o.pillarizer = m.pillarizer;
+      o.speculative_capacities = m.speculative;
       CudaNetwork gpu(cpu.layers(), cpu.config().pillars, o);
       device = gpu.device_name();
       HeadOutput head;
       PillarStats ps;
       std::vector<double> up, pil, net, down, pp, wall;
-      int64_t pillars = 0, sites = 0, cands = 0, dets = 0;
-      const int warmup = 10;
-      int64_t allocations_warm = 0;
+      std::vector<int64_t> pillars, sites, cands, dets;
+      // Every frame once before timing (at least 10): buffers sized by the largest frame, so the
+      // timed frames allocate nothing (a LAS file's frames differ in size).
+      const int warmup = std::max<int>(10, int(scenes.size()));
+      int64_t allocations_warm = 0, captures_warm = 0, regrows_warm = 0;
       for (int f = 0; f < warmup + frames; ++f) {
-        if (f == warmup) allocations_warm = cuda_allocation_count();
+        if (f == warmup) {
+          allocations_warm = cuda_allocation_count();
+          captures_warm = gpu.graph_captures();
+          regrows_warm = gpu.capacity_regrows();
+        }
         const auto& pts = scenes[size_t(f) % scenes.size()];
         CudaFrameTimes t;
         const auto t0 = std::chrono::steady_clock::now();
@@ -153,27 +206,35 @@ int main(int argc, char** argv) {
         down.push_back(t.download_ms);
         pp.push_back(std::chrono::duration<double, std::milli>(t2 - t1).count());
         wall.push_back(std::chrono::duration<double, std::milli>(t2 - t0).count());
-        pillars = ps.pillars;
-        sites = gpu.last_head_sites();
-        cands = gpu.last_candidates();
-        dets = int64_t(d.size());
+        pillars.push_back(ps.pillars);
+        sites.push_back(gpu.last_head_sites());
+        cands.push_back(gpu.last_candidates());
+        dets.push_back(int64_t(d.size()));
       }
       const int64_t steady_allocations = cuda_allocation_count() - allocations_warm;
+      const int64_t captures = gpu.graph_captures() - captures_warm, regrows = gpu.capacity_regrows() - regrows_warm;
       const Stats su = stats_of(up), sp = stats_of(pil), sn = stats_of(net), sd = stats_of(down), sq = stats_of(pp),
                   sw = stats_of(wall);
       char row[512];
       std::snprintf(row, sizeof row,
                     "| %-31s | %s | %7.3f | %7.3f | %7.3f (%7.3f) | %7.3f | %7.3f | %8.3f (%8.3f) | %6lld | %6lld | "
-                    "%8lld | %4lld | %lld |",
+                    "%8lld | %4lld | %lld | %lld (%lld) | %lld (%lld) |",
                     m.name, precision_name(m.precision), su.median, sp.median, sn.median, sn.min, sd.median, sq.median,
-                    sw.median, sw.p90, (long long)pillars, (long long)sites, (long long)cands, (long long)dets,
-                    (long long)steady_allocations);
+                    sw.median, sw.p90, (long long)median_of(pillars), (long long)median_of(sites),
+                    (long long)median_of(cands), (long long)median_of(dets), (long long)steady_allocations,
+                    (long long)captures, (long long)gpu.graph_captures(), (long long)regrows,
+                    (long long)gpu.capacity_regrows());
       rows.push_back(row);
       std::fprintf(stderr, "%s\n", row);
       nlohmann::json r;
       r["mode"] = m.name;
       r["precision"] = precision_name(m.precision);
       r["graph_captures"] = gpu.graph_captures();
+      r["graph_captures_timed"] = captures;
+      r["capacity_regrows"] = gpu.capacity_regrows();
+      r["capacity_regrows_timed"] = regrows;
+      r["speculative_capacities"] = m.speculative;
+      r["site_capacities"] = gpu.site_capacities();
       r["pillarizer"] = m.pillarizer == PillarizerMode::in_graph ? "in_graph" : "thrust";
       const auto put = [&](const char* k, const Stats& s) {
         r[k] = {{"median_ms", s.median}, {"mean_ms", s.mean}, {"p90_ms", s.p90}, {"min_ms", s.min}};
@@ -184,20 +245,31 @@ int main(int argc, char** argv) {
       put("download", sd);
       put("postprocess_cpu", sq);
       put("frame_wall", sw);
-      r["pillars"] = pillars;
-      r["head_sites"] = sites;
-      r["candidates"] = cands;
-      r["detections"] = dets;
+      r["pillars_median"] = median_of(pillars);
+      r["head_sites_median"] = median_of(sites);
+      r["candidates_median"] = median_of(cands);
+      r["detections_median"] = median_of(dets);
+      r["network_ms_per_frame"] = net;
       r["steady_state_allocations"] = steady_allocations;
       report["runs"].push_back(r);
     }
     report["device"] = device;
-    std::printf("bench_detector_cuda: %s, %s, %d frames of %d points (8 scenes in turn), score threshold %g\n",
-                device.c_str(), file.name().c_str(), frames, points, post.post.score_threshold);
+    if (las.empty())
+      std::printf("bench_detector_cuda: %s, %s, %d frames of %d points (8 scenes in turn), score threshold %g\n",
+                  device.c_str(), file.name().c_str(), frames, points, post.post.score_threshold);
+    else
+      std::printf("bench_detector_cuda: %s, %s, %d frames of %s (its %zu frames with points in turn), score "
+                  "threshold %g\n",
+                  device.c_str(), file.name().c_str(), frames, las.c_str(), scenes.size(), post.post.score_threshold);
+    std::printf("pillars per frame:");
+    for (int64_t p : scene_pillars) std::printf(" %lld", (long long)p);
+    std::printf("\n");
     std::printf("median ms per frame (network: median (min)); GPU stages by CUDA events, post and frame by wall "
-                "clock; frame = detect() + post-processing\n");
+                "clock; frame = detect() + post-processing; pillars .. dets: medians over the timed frames; "
+                "allocs, captures, regrows: during the timed frames (in all)\n");
     std::printf("| mode | prec | upload | pillarize | network | download | post (CPU) | frame (p90) | pillars | "
-                "head sites | candidates | dets | allocs |\n|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
+                "head sites | candidates | dets | allocs | captures | regrows |\n"
+                "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
     for (const auto& r : rows) std::printf("%s\n", r.c_str());
     if (!json_out.empty()) std::ofstream(json_out) << report.dump(2) << "\n";
   } catch (const std::exception& e) {

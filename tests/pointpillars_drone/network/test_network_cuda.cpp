@@ -9,7 +9,9 @@
 //   - detections after NMS identical in "clear" cases: score thresholds chosen where the
 //     reference's decisions have margins above the precision's tolerance (decision_margins);
 //   - the candidate view holds every anchor that can pass the threshold, no other;
-//   - steady-state frames allocate nothing, the graph is captured once;
+//   - steady-state frames allocate nothing and capture nothing;
+//   - speculative site capacities in the graph: a frame that overflows them is run again
+//     with grown ones, and gives eager mode's outputs;
 //   - bad input is refused with a message; drone-detect --device cuda end to end;
 //   - the PyTorch parity fixture when it exists (NETWORK_PARITY_DIR or the CTest fixture).
 //
@@ -125,9 +127,10 @@ HeadOutput poisoned() {
 // top k + 1 logits are all more than 2 m apart (so neither the threshold nor the order of the k
 // candidates can change under errors below m), cut in the middle of the k-th gap. m: for fp32
 // the raw tolerance (1e-4 of the largest logit); for fp16 three times the largest error the
-// fp16-storage reference makes at those logits (what half storage costs there). NAN: no clear
-// cut in this frame.
-double clear_threshold(const HeadOutput& ref, const HeadOutput* ref16, int max_k, int* k_out) {
+// fp16-storage reference makes at those logits (what half storage costs there); at least
+// min_rel_margin of the largest logit. NAN: no clear cut in this frame.
+double clear_threshold(const HeadOutput& ref, const HeadOutput* ref16, int max_k, int* k_out,
+                       double min_rel_margin = 0) {
   const std::vector<float>& v = ref.cls;
   if (v.size() < 2) return NAN;
   const size_t top = std::min(v.size(), size_t(max_k + 1));
@@ -140,6 +143,7 @@ double clear_threshold(const HeadOutput& ref, const HeadOutput* ref16, int max_k
     m = 0;
     for (size_t i = 0; i < top; ++i) m = std::max(m, 3.0 * std::abs(double(ref16->cls[idx[i]]) - v[idx[i]]));
   }
+  m = std::max(m, min_rel_margin * std::max(1.0, double(std::abs(v[idx[0]]))));
   const auto at = [&](size_t i) { return double(v[idx[i]]); };
   for (int k = int(top) - 1; k >= 1; --k) {
     bool clear = at(size_t(k - 1)) - at(size_t(k)) > 2 * m;
@@ -182,12 +186,16 @@ TEST_CASE("fp32: the CUDA network's head outputs equal the CPU network's", "[cud
                         m->name.c_str(), graph ? "graph" : "eager", f.name.c_str(), (long long)out.num_sites(),
                         e[0].worst, e[1].worst, e[2].worst, t.network_ms);
         }
-      // Steady state: a third pass over the same frames allocates nothing.
-      const int64_t before = cuda_allocation_count();
+      // Steady state: a third pass over the same frames allocates nothing, and (the site
+      // capacities having seen every frame; they shrink only after 64 frames) captures nothing.
+      const int64_t before = cuda_allocation_count(), captures = gpu.graph_captures();
       HeadOutput out;
       for (const TestFrame& f : frames) gpu.run(f.pillars, out);
       CHECK(cuda_allocation_count() == before);
-      CHECK(gpu.graph_captures() == (graph ? 1 : 0));
+      CHECK(gpu.graph_captures() == captures);
+      CHECK(gpu.graph_captures() >= (graph ? 1 : 0));
+      if (!graph) CHECK(gpu.graph_captures() == 0);
+      if (!graph) CHECK(gpu.capacity_regrows() == 0);
     }
   }
 }
@@ -232,6 +240,7 @@ TEST_CASE("the GPU pillarizers equal the CPU Pillarizer bit for bit", "[cuda][pi
         CudaNetworkOptions o;
         o.graph = graph;
         o.pillarizer = mode;
+        o.speculative_capacities = false;  // captures counted below: only the point capacity's
         CudaNetwork gpu(m.layers(), c, o);
         int64_t allocations = 0;
         for (size_t f = 0; f < frames.size(); ++f) {
@@ -266,6 +275,7 @@ TEST_CASE("the GPU pillarizers equal the CPU Pillarizer bit for bit", "[cuda][pi
         }
         // In the graph the pillarizer's capacity grew once (70,000 points > 2^15): two captures.
         if (graph) CHECK(gpu.graph_captures() == (mode == PillarizerMode::in_graph ? 2 : 1));
+        CHECK(gpu.capacity_regrows() == 0);
       }
   }
 }
@@ -278,18 +288,181 @@ TEST_CASE("graph replays equal eager runs; a replay is deterministic", "[cuda][g
     eo.precision = go.precision = p;
     eo.graph = false;
     CudaNetwork eager(m.layers(), m.config().pillars, eo), graph(m.layers(), m.config().pillars, go);
+    // Every frame once first: the site capacities then hold them all (they shrink only after
+    // 64 frames), so that b and c below are replays of one captured graph.
+    for (const TestFrame& f : frames) {
+      HeadOutput warm;
+      graph.run(f.pillars, warm);
+    }
     for (const TestFrame& f : frames) {
       INFO(frame_info(m, f) << " " << precision_name(p));
       HeadOutput a, b, c;
       eager.run(f.pillars, a);
       graph.run(f.pillars, b);
+      const int64_t captures = graph.graph_captures(), regrows = graph.capacity_regrows();
       graph.run(f.pillars, c);
       check_head(b, a, p == Precision::fp32 ? 1e-5 : 1e-2);
+      CHECK(graph.graph_captures() == captures);
+      CHECK(graph.capacity_regrows() == regrows);
       // The tiny model's layers take the deterministic kernels (tiled, one-to-one scatters,
       // cuBLAS): a replay of the same frame gives the same bits.
       CHECK(b.cls == c.cls);
       CHECK(b.box == c.box);
       CHECK(b.dir == c.dir);
+    }
+  }
+}
+
+namespace {
+// Two candidate views of the same frame: the same sites and candidate anchors (cls -inf
+// elsewhere), the candidates' values within tol (1 + |want|).
+void check_candidates(const HeadOutput& got, const HeadOutput& want, double tol) {
+  REQUIRE(got.sites == want.sites);
+  REQUIRE(got.cls.size() == want.cls.size());
+  REQUIRE(got.box.size() == want.box.size());
+  REQUIRE(got.dir.size() == want.dir.size());
+  size_t bad = 0, candidates = 0;
+  const size_t a = want.cls.size() / std::max<size_t>(1, want.sites.size() / 2);
+  for (size_t e = 0; e < want.cls.size(); ++e) {
+    const float g = got.cls[e], w = want.cls[e];
+    if (w == -INFINITY || g == -INFINITY) {
+      bad += g != w;
+      continue;
+    }
+    ++candidates;
+    bad += !(std::abs(double(g) - w) <= tol * (1 + std::abs(double(w))));
+    for (int k = 0; k < 7; ++k)
+      bad += !(std::abs(double(got.box[e * 7 + size_t(k)]) - want.box[e * 7 + size_t(k)]) <=
+               tol * (1 + std::abs(double(want.box[e * 7 + size_t(k)]))));
+    for (int k = 0; k < 2; ++k)
+      bad += !(std::abs(double(got.dir[e * 2 + size_t(k)]) - want.dir[e * 2 + size_t(k)]) <=
+               tol * (1 + std::abs(double(want.dir[e * 2 + size_t(k)]))));
+  }
+  INFO(candidates << " candidates of " << want.sites.size() / 2 << " sites x " << a << " anchors");
+  CHECK(bad == 0);
+}
+
+// The output sites of the network's first sparse conv on these pillars, by the CPU library's
+// operator (one channel of ones): what block 1's capacity must hold.
+int64_t first_conv_sites(const NetworkLayers& L, const Pillars& p) {
+  const ConvLayer& conv = L.blocks.at(0).at(0);
+  REQUIRE(conv.kind == LayerKind::sparse_conv);
+  scatterconv::SparseTensor<float> x;
+  x.height = L.input_height;
+  x.width = L.input_width;
+  x.channels = 1;
+  for (int64_t q = 0; q < p.num_pillars(); ++q) {
+    x.coords.push_back(0);
+    x.coords.push_back(p.coords[size_t(2 * q)]);
+    x.coords.push_back(p.coords[size_t(2 * q + 1)]);
+  }
+  x.features.assign(size_t(p.num_pillars()), 1.0f);
+  const std::vector<float> w(size_t(conv.params.kernel_volume()), 1.0f);
+  return scatterconv::cpu::sparse_conv2d(x, w.data(), nullptr, 1, conv.params).num_sites();
+}
+}  // namespace
+
+// Speculative site capacities (docs/network.md, "Site capacities in the graph"), tiny and medium
+// models: the first frame runs with the bounds, after it the capacities shrink to what its
+// counts ask for; a much larger frame then overflows them (block 1's at least), the network
+// grows them, captures again and runs the frame again before returning; the small frame after
+// it runs on the grown capacities. Every frame's
+// outputs must equal eager mode's (exact host counts), through run() (raw head outputs) and
+// detect() (the in-graph pillarizer, whose whole graph is run again; candidates, detections).
+TEST_CASE("graph site capacities: shrink, overflow, regrow and rerun give eager mode's outputs", "[cuda][capacity]") {
+  for (const Model* model : {&tiny_model(), &medium_model()}) {
+    for (Precision p : {Precision::fp32, Precision::fp16}) {
+      const Model& m = *model;
+      const auto& frames = frames_of(m);
+      const TestFrame& small = frames[1];  // "sparse"
+      const TestFrame& large = frames[2];  // "busy"
+      const std::vector<const TestFrame*> seq = {&small, &large, &small};
+      const bool fp32 = p == Precision::fp32;
+      // Graph against eager: the tiny model's tolerance of [graph]; the medium one's layers take
+      // atomics (gemm_scatter) and other GEMM shapes, within the CPU comparison's tolerance.
+      const double tol = &m == &tiny_model() ? (fp32 ? 1e-5 : 1e-2) : (fp32 ? kTolFp32 : kTolFp16);
+      CudaNetworkOptions eo, go;
+      eo.precision = go.precision = p;
+      eo.graph = false;
+      CudaNetwork eager(m.layers(), m.config().pillars, eo);
+      std::vector<HeadOutput> wants(seq.size()), gots(seq.size());
+      for (int path = 0; path < 2; ++path) {  // 0: run(), 1: detect()
+        CudaNetwork graph(m.layers(), m.config().pillars, go);
+        const std::vector<int64_t> bounds = graph.site_capacities();
+        size_t capped = 1 + m.layers().upsamples.size();  // the concat, the upsamples, the sparse convs
+        for (const auto& block : m.layers().blocks)
+          for (const auto& l : block) capped += l.kind == LayerKind::sparse_conv;
+        REQUIRE(bounds.size() == capped);
+        int64_t allocations = 0, regrows_after_large = 0, clear = 0;
+        for (size_t i = 0; i < seq.size(); ++i) {
+          const TestFrame& f = *seq[i];
+          INFO(frame_info(m, f) << " " << precision_name(p) << (path ? ", detect()" : ", run()") << ", frame " << i
+                                << " of the sequence; regrows so far " << graph.capacity_regrows() << ", captures "
+                                << graph.graph_captures());
+          if (path == 0) {
+            wants[i] = poisoned();
+            gots[i] = poisoned();
+            eager.run(f.pillars, wants[i]);
+            graph.run(f.pillars, gots[i]);
+            check_head(gots[i], wants[i], tol);
+            check_head(gots[i], f.cpu, fp32 ? kTolFp32 : kTolFp16);
+            CHECK(graph.last_head_sites() == f.cpu.num_sites());
+          } else {
+            // A clear threshold of this frame: the decisions' margins above 3x the graph's
+            // measured difference from eager mode and above the tolerance (and the NMS IoU
+            // margin of [detections]).
+            int k = 0;
+            const double thr = clear_threshold(wants[i], &gots[i], 40, &k, fp32 ? 1e-5 : 1e-3);
+            PostprocessConfig post = m.post;
+            post.post.score_threshold = std::isnan(thr) ? m.post.post.score_threshold : thr;
+            const DecisionMargins dm = decision_margins(post, wants[i]);
+            const bool is_clear = !std::isnan(thr) && dm.iou > (fp32 ? 1e-3 : 2e-2);
+            HeadOutput ec = poisoned(), gc = poisoned();
+            PillarStats es, gs;
+            eager.detect(f.points.data(), int64_t(f.points.size()), post.post.score_threshold, ec, es);
+            graph.detect(f.points.data(), int64_t(f.points.size()), post.post.score_threshold, gc, gs);
+            CHECK(gs.pillars == f.pillars.stats.pillars);
+            CHECK(gs.points_used == es.points_used);
+            CHECK(graph.last_head_sites() == f.cpu.num_sites());
+            INFO("threshold " << post.post.score_threshold
+                              << (is_clear ? " (clear)" : " (no clear cut: outputs only)"));
+            if (is_clear) {
+              ++clear;
+              check_candidates(gc, ec, tol);
+              const auto want = detections_of(post, ec), got = detections_of(post, gc);
+              std::string why;
+              CHECK(!want.empty());
+              const bool same = same_detections(got, want, fp32 ? 1e-5 : 1e-2, fp32 ? 1e-4 : 2e-2, &why);
+              INFO(why);
+              CHECK(same);
+            }
+          }
+          if (i == 0) {
+            // The first frame ran with the bounds; after it the capacities follow its counts.
+            allocations = cuda_allocation_count();
+            CHECK(graph.capacity_regrows() == 0);
+            CHECK(graph.graph_captures() == 1);
+            const auto caps = graph.site_capacities();
+            REQUIRE(caps.size() == bounds.size());
+            for (size_t c = 0; c < caps.size(); ++c) CHECK(caps[c] <= bounds[c]);
+            CHECK(caps.front() < bounds.front());  // block 1's sparse conv
+            // The large frame's block 1 cannot fit: it must overflow.
+            const int64_t block1 = first_conv_sites(m.layers(), large.pillars);
+            INFO("block 1: capacity " << caps.front() << ", the large frame's sites " << block1);
+            REQUIRE(block1 > caps.front());
+          }
+          if (i == 1) {
+            CHECK(graph.capacity_regrows() >= 1);
+            CHECK(graph.graph_captures() >= 3);  // shrunk capacities, then grown ones
+            regrows_after_large = graph.capacity_regrows();
+            CHECK(graph.site_capacities().back() >= large.cpu.num_sites());
+          }
+        }
+        CHECK(graph.capacity_regrows() == regrows_after_large);  // the small frame again fits
+        // No capture allocates (detect() may grow its pinned host buffer of candidate records).
+        if (path == 0) CHECK(cuda_allocation_count() == allocations);
+        if (path == 1) CHECK(clear >= 1);  // the detection check must not be vacuous
+      }
     }
   }
 }

@@ -162,6 +162,17 @@ __global__ void set_value_kernel(int32_t* p, int32_t v) { *p = v; }
 // same bits as the CPU Pillarizer).
 enum PillarStat { kInRange, kOccupied, kInDropped, kUsed, kPillars, kStatCount };
 
+// The per-frame counts, gathered on the device and downloaded by one copy at the end of the
+// network: head sites, candidates, the site-capacity overflow flag, then each capped layer's
+// needed site count (forward order: per block its sparse convs and its upsample; the concat).
+enum FrameCount { kHeadSites, kCandidates, kOverflow, kNeeded };
+
+// Speculative site capacities (graph mode): a count of n sites asks for 1.25 n + 64 rounded up
+// to 256; they shrink only when the largest count of the last kCapacityWindow frames is below
+// half the capacity.
+constexpr int64_t kCapacityWindow = 64;
+int64_t speculative_capacity(int64_t n) { return (n + (n + 3) / 4 + 64 + 255) / 256 * 256; }
+
 // Per point slot i < capacity: cell or -1, sort key (cells past the frame or out of range),
 // first point of each cell (atomicMin), in-range count (one atomic per warp).
 __global__ void points_cells_kernel(const float4* __restrict__ points, const int32_t* __restrict__ n_dev,
@@ -254,7 +265,8 @@ class NetworkGpuBase {
   virtual void detect(const DetectorPoint* points, int64_t n, double score_threshold, HeadOutput& out,
                       PillarStats& stats, CudaFrameTimes* times) = 0;
   virtual void download_pillars(Pillars& out) = 0;
-  int64_t graph_captures = 0, last_head_sites = 0, last_candidates = 0;
+  virtual std::vector<int64_t> site_capacities() const = 0;
+  int64_t graph_captures = 0, capacity_regrows = 0, last_head_sites = 0, last_candidates = 0;
 };
 
 template <class T>
@@ -276,6 +288,11 @@ class NetworkGpu final : public NetworkGpuBase {
       for (auto& ev : ev_) SCATTERCONV_CUDA_CHECK(cudaEventCreate(&ev));
       SCATTERCONV_CUDA_CHECK(cudaEventCreate(&ev_mid_));
       upload_weights();
+      n_sites_ = 1;  // the concat
+      for (const auto& block : L_.blocks)
+        for (const ConvLayer& l : block) n_sites_ += l.kind == LayerKind::sparse_conv;
+      n_sites_ += int(L_.upsamples.size());
+      history_.assign(size_t(kCapacityWindow * n_sites_), 0);
       reserve_buffers();
     } catch (...) {
       release();
@@ -310,6 +327,11 @@ class NetworkGpu final : public NetworkGpuBase {
     network(p, score_threshold);
     record(3);
     SCATTERCONV_CUDA_CHECK(cudaStreamSynchronize(s));
+    while (settle_capacities()) {  // a site capacity overflowed: the staged pillars again
+      network(p, score_threshold);
+      record(3);
+      SCATTERCONV_CUDA_CHECK(cudaStreamSynchronize(s));
+    }
     if (full) download_full(*full);
     if (cands) download_candidates(*cands);
     record(4);
@@ -342,6 +364,12 @@ class NetworkGpu final : public NetworkGpuBase {
       execute(graph_points_, true, -1);
       record(3);
       SCATTERCONV_CUDA_CHECK(cudaStreamSynchronize(s));
+      while (settle_capacities()) {  // a site capacity overflowed: the staged points, the whole graph again
+        execute(graph_points_, true, -1);
+        mid_recorded_ = false;  // the frame's GPU time is all in network_ms (see fill_times)
+        record(3);
+        SCATTERCONV_CUDA_CHECK(cudaStreamSynchronize(s));
+      }
       const int32_t* st = pstats_host_.data();
       last_stats_ = PillarStats{};
       last_stats_.points_in = n;
@@ -372,6 +400,11 @@ class NetworkGpu final : public NetworkGpuBase {
       network(p, score_threshold);
       record(3);
       SCATTERCONV_CUDA_CHECK(cudaStreamSynchronize(s));
+      while (settle_capacities()) {  // a site capacity overflowed: the staged pillars again
+        network(p, score_threshold);
+        record(3);
+        SCATTERCONV_CUDA_CHECK(cudaStreamSynchronize(s));
+      }
     }
     stats = last_stats_;
     have_pillars_ = true;
@@ -380,6 +413,8 @@ class NetworkGpu final : public NetworkGpuBase {
     SCATTERCONV_CUDA_CHECK(cudaStreamSynchronize(s));
     if (times) fill_times(*times);
   }
+
+  std::vector<int64_t> site_capacities() const override { return dense() ? std::vector<int64_t>{} : site_cap_; }
 
   void download_pillars(Pillars& out) override {
     out = Pillars{};
@@ -528,9 +563,11 @@ class NetworkGpu final : public NetworkGpuBase {
     dev_points_.reserve(1 << 16);
     min_logit_dev_.reserve(1);
     min_logit_host_.reserve(1);
-    counts_host_.reserve(2);
+    counts_host_.reserve(size_t(kNeeded + n_sites_));
     pillar_count_host_.reserve(1);
-    cand_count_.reserve(1);
+    frame_counts_.reserve(size_t(kNeeded + n_sites_));
+    SCATTERCONV_CUDA_CHECK(cudaMemsetAsync(frame_counts_.data(), 0, sizeof(int32_t) * size_t(kNeeded + n_sites_), stream_));
+    site_seen_.assign(size_t(n_sites_), 0);
     const int C = L_.pfn.out_channels;
     if (dense()) {
       dense_count_.reserve(1);
@@ -562,9 +599,10 @@ class NetworkGpu final : public NetworkGpuBase {
     up_index_.resize(L_.upsamples.size());
     ups_.resize(L_.upsamples.size());
     // One pass with device-side counts over an empty frame sizes everything the operators
-    // own: with SiteCount::device their buffers take the capacities, which depend on the input
-    // capacity (max_pillars) alone and bound every frame's exact sizes. So eager frames and
-    // the graph capture find all buffers large enough and allocate nothing.
+    // own: with SiteCount::device and no cap their buffers take the capacities' bounds, which
+    // depend on the input capacity (max_pillars) alone and bound every frame's exact sizes. So
+    // eager frames and every graph capture (whose speculative capacities are at most these
+    // bounds) find all buffers large enough and allocate nothing. The pass records the bounds.
     *pillar_count_host_.data() = 0;
     SCATTERCONV_CUDA_CHECK(cudaMemcpyAsync(pillar_count_dev(), pillar_count_host_.data(), sizeof(int32_t),
                                            cudaMemcpyHostToDevice, stream_));
@@ -573,9 +611,79 @@ class NetworkGpu final : public NetworkGpuBase {
                                            cudaMemcpyHostToDevice, stream_));
     ctx_->site_count = scu::SiteCount::device;
     input_.num_sites = -1;
+    capping_ = false;
     forward();
     SCATTERCONV_CUDA_CHECK(cudaStreamSynchronize(stream_));
+    site_bound_ = site_cap_ = site_seen_;
     if (opt_.pillarizer == PillarizerMode::in_graph) reserve_points(0);
+  }
+
+  bool speculative() const { return opt_.graph && !dense() && opt_.speculative_capacities; }
+
+  // The capacity a count of n sites asks for at capped layer i, at most its bound.
+  int64_t capacity_for(int i, int64_t n) const { return std::min(site_bound_[size_t(i)], speculative_capacity(n)); }
+
+  // Called after the synchronisation that ends a frame's network. With speculative capacities:
+  // true when one overflowed. That frame's outputs are incomplete: the capacities have grown
+  // to what it needed (x1.25, at most the bounds), the graphs are dropped, and the caller runs
+  // the frame again (each overflow grows some capacity, so this ends, at the latest at the
+  // bounds, which cannot overflow). Otherwise the frame is valid and its counts join the
+  // window the capacities follow: after the first frame (run with the bounds) they become
+  // what the counts ask for; later they grow as soon as a count asks for more, and shrink only
+  // when the largest count of the last kCapacityWindow frames is below half the capacity. A
+  // change drops the graphs, captured again at the next frame.
+  bool settle_capacities() {
+    if (!speculative()) return false;
+    const int32_t* c = counts_host_.data();
+    std::vector<int64_t> caps = site_cap_;
+    if (c[kOverflow]) {
+      for (int i = 0; i < n_sites_; ++i) caps[size_t(i)] = std::max(caps[size_t(i)], capacity_for(i, c[kNeeded + i]));
+      if (caps == site_cap_) {  // no count asks for more: not possible, but never loop
+        if (site_cap_ == site_bound_)
+          throw std::logic_error("CudaNetwork: a site capacity overflowed at its bound (a bug: the bounds hold every frame)");
+        caps = site_bound_;
+      }
+      site_cap_ = caps;
+      ++capacity_regrows;
+      drop_graphs();
+      return true;
+    }
+    int32_t* slot = history_.data() + (history_frames_ % kCapacityWindow) * n_sites_;
+    for (int i = 0; i < n_sites_; ++i) slot[i] = c[kNeeded + i];
+    ++history_frames_;
+    const int64_t filled = std::min(history_frames_, kCapacityWindow);
+    for (int i = 0; i < n_sites_; ++i) {
+      int64_t most = 0;
+      for (int64_t f = 0; f < filled; ++f) most = std::max<int64_t>(most, history_[size_t(f * n_sites_ + i)]);
+      const int64_t want = capacity_for(i, most);
+      int64_t& cap = caps[size_t(i)];
+      if (!speculating_ || want > cap || (history_frames_ >= kCapacityWindow && 2 * most < cap)) cap = want;
+    }
+    speculating_ = true;
+    if (caps != site_cap_) {
+      site_cap_ = caps;
+      drop_graphs();
+    }
+    return false;
+  }
+
+  void drop_graphs() {
+    for (cudaGraphExec_t* g : {&graph_exec_, &graph_points_})
+      if (*g) {
+        SCATTERCONV_CUDA_CHECK(cudaGraphExecDestroy(*g));
+        *g = nullptr;
+      }
+  }
+
+  // The cap of capped layer i (capturing with speculative capacities), and where its needed
+  // count goes. ConvOptions and ConcatOptions share these fields.
+  template <class Options>
+  void site_options(Options& o, int i) {
+    o.needed_sites = frame_counts_.data() + kNeeded + i;
+    if (capping_) {
+      o.max_output_sites = site_cap_[size_t(i)];
+      o.overflow = frame_counts_.data() + kOverflow;
+    }
   }
 
   int32_t* pillar_count_dev() { return dense() ? dense_pillars_.data() : input_.count.data(); }
@@ -588,6 +696,8 @@ class NetworkGpu final : public NetworkGpuBase {
     t.pillarize_ms = ms[1];
     t.network_ms = ms[2];
     t.download_ms = ms[3];
+    // A frame run again after a site capacity overflowed has all its GPU time from ev_[2] on
+    // (both runs, and the recapture between them) in network_ms: mid_recorded_ is false then.
     if (mid_recorded_) {  // the in-graph pillarizer ran between ev_[2] and ev_mid_
       // A timing split only: should a driver refuse times of a graph's event node, the
       // network time keeps the pillarizer's and pillarize_ms stays 0.
@@ -635,12 +745,14 @@ class NetworkGpu final : public NetworkGpuBase {
     if (!opt_.graph) {
       ctx_->site_count = scu::SiteCount::host;
       input_.num_sites = host_pillars;
+      capping_ = false;
       body();
       return;
     }
     if (!exec) {
       ctx_->site_count = scu::SiteCount::device;
       input_.num_sites = -1;
+      capping_ = speculative();
       cudaGraph_t graph = nullptr;
       SCATTERCONV_CUDA_CHECK(cudaStreamBeginCapture(s, cudaStreamCaptureModeThreadLocal));
       try {
@@ -776,6 +888,7 @@ class NetworkGpu final : public NetworkGpuBase {
     int64_t head_rows = 0;
     const int32_t* head_count = nullptr;
     const int32_t* head_coords = nullptr;
+    SCATTERCONV_CUDA_CHECK(cudaMemsetAsync(frame_counts_.data() + kOverflow, 0, sizeof(int32_t), s));
     if (dense()) {
       SCATTERCONV_CUDA_CHECK(cudaMemsetAsync(dense_in_.data.data(), 0, sizeof(T) * size_t(dense_in_.size()), s));
       pfn_kernel<T><<<blocks_for(cap * C), kThreads, pfn_smem, s>>>(
@@ -816,7 +929,7 @@ class NetworkGpu final : public NetworkGpuBase {
       SCATTERCONV_CUDA_CHECK_LAUNCH("pfn_kernel");
       const Tensor* in = &input_;
       Tensor* bufs[2] = {&a_, &b_};
-      int which = 0;
+      int which = 0, site = 0;
       for (size_t b = 0; b < blocks_.size(); ++b) {
         for (const Layer& l : blocks_[b]) {
           Tensor& out = *bufs[which];
@@ -825,7 +938,9 @@ class NetworkGpu final : public NetworkGpuBase {
           if (l.desc->kind == LayerKind::sparse_conv) {
             o.input_index = b > 0 ? &block_index_[b - 1] : nullptr;
             o.output_index = &block_index_[b];
+            site_options(o, site);
             scu::sparse_conv2d_into(ctx, *in, l.w.data(), l.b.data(), l.desc->out_channels, l.desc->params, out, o);
+            site_seen_[size_t(site++)] = out.capacity;
           } else {
             scu::submanifold_conv2d_into(ctx, *in, block_index_[b], l.w.data(), l.b.data(), l.desc->out_channels,
                                          l.desc->params, out, o);
@@ -838,8 +953,10 @@ class NetworkGpu final : public NetworkGpuBase {
         o.relu = u.desc->relu;
         o.input_index = &block_index_[b];
         o.output_index = &up_index_[b];
+        site_options(o, site);
         scu::sparse_conv_transpose2d_into(ctx, *in, u.w.data(), u.b.data(), u.desc->out_channels, u.desc->params,
                                           ups_[b], o);
+        site_seen_[size_t(site++)] = ups_[b].capacity;
       }
       std::vector<const Tensor*> cat_in;
       std::vector<const scu::DeviceSiteIndex*> cat_ix;
@@ -847,7 +964,10 @@ class NetworkGpu final : public NetworkGpuBase {
         cat_in.push_back(&ups_[b]);
         cat_ix.push_back(&up_index_[b]);
       }
-      scu::sparse_concat_into(ctx, cat_in, cat_, &head_index_, cat_ix);
+      scu::ConcatOptions co;
+      site_options(co, site);
+      scu::sparse_concat_into(ctx, cat_in, cat_, &head_index_, cat_ix, co);
+      site_seen_[size_t(site++)] = cat_.capacity;
       head_in = cat_.features.data();
       head_rows = cat_.rows();
       head_count = cat_.count.data();
@@ -884,24 +1004,25 @@ class NetworkGpu final : public NetworkGpuBase {
                                                            cand_pos_.data(), int(elems), s));
       candidate_compact_kernel<<<blocks_for(elems), kThreads, 0, s>>>(
           head_out_.data(), ld, head_b_.data(), head_coords, L_.head_width, elems, a, cand_flags_.data(),
-          cand_pos_.data(), cand_records_.data(), cand_count_.data());
+          cand_pos_.data(), cand_records_.data(), frame_counts_.data() + kCandidates);
       SCATTERCONV_CUDA_CHECK_LAUNCH("candidate_compact_kernel");
     } else {
-      SCATTERCONV_CUDA_CHECK(cudaMemsetAsync(cand_count_.data(), 0, sizeof(int32_t), s));
+      SCATTERCONV_CUDA_CHECK(cudaMemsetAsync(frame_counts_.data() + kCandidates, 0, sizeof(int32_t), s));
     }
-    // (head_rows is 0 only in an eager frame without pillars: its count is 0 then.)
+    // The head's count joins the others (head_rows is 0 only in an eager frame without
+    // pillars: its count is 0 then); then all of them to the host in one copy.
     if (head_rows > 0)
-      SCATTERCONV_CUDA_CHECK(
-          cudaMemcpyAsync(counts_host_.data(), head_count, sizeof(int32_t), cudaMemcpyDeviceToHost, s));
+      SCATTERCONV_CUDA_CHECK(cudaMemcpyAsync(frame_counts_.data() + kHeadSites, head_count, sizeof(int32_t),
+                                             cudaMemcpyDeviceToDevice, s));
     else
-      counts_host_.data()[0] = 0;
-    SCATTERCONV_CUDA_CHECK(
-        cudaMemcpyAsync(counts_host_.data() + 1, cand_count_.data(), sizeof(int32_t), cudaMemcpyDeviceToHost, s));
+      SCATTERCONV_CUDA_CHECK(cudaMemsetAsync(frame_counts_.data() + kHeadSites, 0, sizeof(int32_t), s));
+    SCATTERCONV_CUDA_CHECK(cudaMemcpyAsync(counts_host_.data(), frame_counts_.data(),
+                                           sizeof(int32_t) * size_t(kNeeded + n_sites_), cudaMemcpyDeviceToHost, s));
     head_coords_ptr_ = head_coords;
   }
 
   void download_full(HeadOutput& out) {
-    const int64_t m = counts_host_.data()[0];
+    const int64_t m = counts_host_.data()[kHeadSites];
     last_head_sites = m;
     const int ld = head_ld(), a = L_.cls_channels, bx = L_.box_channels, d = L_.dir_channels;
     out.height = L_.head_height;
@@ -937,8 +1058,8 @@ class NetworkGpu final : public NetworkGpuBase {
   }
 
   void download_candidates(HeadOutput& out) {
-    last_head_sites = counts_host_.data()[0];
-    const int64_t n = counts_host_.data()[1];
+    last_head_sites = counts_host_.data()[kHeadSites];
+    const int64_t n = counts_host_.data()[kCandidates];
     last_candidates = n;
     host_records_.reserve(size_t(std::max<int64_t>(n, 1)));
     if (n > 0) {
@@ -1018,7 +1139,17 @@ class NetworkGpu final : public NetworkGpuBase {
   scu::DeviceBuffer<int32_t> dense_count_, dense_pillars_;
   // head and candidates
   scu::DeviceBuffer<float> head_out_;
-  scu::DeviceBuffer<int32_t> cand_flags_, cand_pos_, cand_count_;
+  scu::DeviceBuffer<int32_t> cand_flags_, cand_pos_;
+  // per-frame counts (FrameCount), downloaded together into counts_host_
+  scu::DeviceBuffer<int32_t> frame_counts_;
+  // site capacities (settle_capacities): per capped layer its bound, the capacity the graphs
+  // are captured with, the capacity forward() last gave it; the window of needed counts
+  int n_sites_ = 0;
+  std::vector<int64_t> site_bound_, site_cap_, site_seen_;
+  bool capping_ = false;      // forward() passes site_cap_ (a capture with speculative capacities)
+  bool speculating_ = false;  // site_cap_ follows the counts (after the first valid frame)
+  std::vector<int32_t> history_;  // kCapacityWindow frames x n_sites_ needed counts, a ring
+  int64_t history_frames_ = 0;
   scu::DeviceBuffer<unsigned char> scan_tmp_;
   scu::DeviceBuffer<CandidateRecord> cand_records_;
   scu::PinnedBuffer<CandidateRecord> host_records_;
@@ -1089,6 +1220,8 @@ void CudaNetwork::download_pillars(Pillars& out) { impl_->net->download_pillars(
 const CudaNetworkOptions& CudaNetwork::options() const { return impl_->options; }
 std::string CudaNetwork::device_name() const { return impl_->device; }
 int64_t CudaNetwork::graph_captures() const { return impl_->net->graph_captures; }
+int64_t CudaNetwork::capacity_regrows() const { return impl_->net->capacity_regrows; }
+std::vector<int64_t> CudaNetwork::site_capacities() const { return impl_->net->site_capacities(); }
 int64_t CudaNetwork::last_head_sites() const { return impl_->net->last_head_sites; }
 int64_t CudaNetwork::last_candidates() const { return impl_->net->last_candidates; }
 

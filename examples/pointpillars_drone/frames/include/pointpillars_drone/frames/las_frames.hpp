@@ -3,6 +3,8 @@
 #pragma once
 
 #include <string>
+#include <utility>
+#include <vector>
 
 #include "pointpillars_drone/frames/frame_splitter.hpp"
 #include "pointpillars_drone/las/reader.hpp"
@@ -26,6 +28,16 @@ FrameSplitterStats split_las_file(const std::string& path, const FrameSplitter::
   });
   splitter.finish(on_frame);
   return splitter.stats();
+}
+
+// The points of each frame of the file that has any (arrival order), with the default frame
+// options: what the detector benchmarks run. Throws as split_las_file does.
+inline std::vector<std::vector<DetectorPoint>> las_frames_with_points(const std::string& path) {
+  std::vector<std::vector<DetectorPoint>> frames;
+  split_las_file(path, FrameSplitter::Options{}, [&](Frame&& f) {
+    if (!f.points.empty()) frames.push_back(std::move(f.points));
+  });
+  return frames;
 }
 
 }  // namespace scatterconv::drone

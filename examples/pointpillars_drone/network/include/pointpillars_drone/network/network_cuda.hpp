@@ -10,14 +10,16 @@
 //
 // Weights are uploaded once (folded BN, converted to the precision); every buffer is sized
 // for the config's max_pillars at construction, so frames allocate nothing on the GPU, and with
-// options.graph the whole network (PFN .. head and candidate selection) is captured once into a
-// CUDA graph and replayed per frame.
+// options.graph the whole network (PFN .. head and candidate selection) is captured into a CUDA
+// graph and replayed per frame; captured again only when the site capacities it was captured
+// with change (options.speculative_capacities) or the in-graph pillarizer needs more room.
 #pragma once
 
 #include <cstdint>
 #include <memory>
 #include <stdexcept>
 #include <string>
+#include <vector>
 
 #include "pointpillars_drone/network/network.hpp"
 #include "pointpillars_drone/pillars/pillarizer.hpp"
@@ -54,11 +56,17 @@ enum class PillarizerMode {
 struct CudaNetworkOptions {
   Precision precision = Precision::fp32;
   // true: the network is captured into a CUDA graph at the first frame and replayed (site
-  // counts stay on the device, kernels run over capacities). false: eager launches with exact
-  // site counts on the host (one stream synchronisation per sparse conv, upsample and concat).
+  // counts stay on the device, kernels run over capacities; captured again when those change).
+  // false: eager launches with exact site counts on the host (one stream synchronisation per
+  // sparse conv, upsample and concat).
   bool graph = true;
   BackboneMode backbone = BackboneMode::sparse;
   PillarizerMode pillarizer = PillarizerMode::in_graph;
+  // Graph mode, sparse backbone: capture the graph with speculative site capacities (sized
+  // from the counts of recent frames, docs/network.md "Site capacities in the graph") instead
+  // of the worst-case bounds; a frame that overflows one is run again with grown capacities.
+  // false: every capacity at its bound (no rerun ever; kernels and GEMMs over the bounds).
+  bool speculative_capacities = true;
   int device = 0;  // CUDA device ordinal
 };
 
@@ -103,7 +111,14 @@ class CudaNetwork {
 
   const CudaNetworkOptions& options() const;
   std::string device_name() const;  // e.g. "NVIDIA H100 80GB HBM3 (sm_90)"
-  int64_t graph_captures() const;   // how often the graph was captured (1 in steady state)
+  int64_t graph_captures() const;   // how often a graph was captured (all causes)
+  // Frames run a second time because a speculative site capacity overflowed (each grew the
+  // capacities and recaptured the graph first). 0 in eager mode.
+  int64_t capacity_regrows() const;
+  // The output capacities the graph is (or will next be) captured with, in forward order: per
+  // block its sparse convs, then its upsample; last the concat. Before the first frame, and
+  // without speculative capacities, these are the bounds.
+  std::vector<int64_t> site_capacities() const;
   int64_t last_head_sites() const;  // head sites of the last frame
   int64_t last_candidates() const;  // (site, anchor) candidates of the last run_candidates / detect
 
