@@ -149,6 +149,37 @@ TEST_CASE("a pole is not a drone; without a cluster a box stays or is dropped", 
   CHECK(dropped[0].box.z == Approx(1.5f));
 }
 
+TEST_CASE("the ring test: a roof edge continues past the footprint, a second drone does not count", "[refine_altitude]") {
+  std::vector<P> pts;
+  // A roof edge at z 1.0: a 0.2 m wide strip of returns along y from -3 to 3 m, through the box.
+  for (int i = 0; i <= 60; ++i) pts.push_back({0.05f * float(i % 3), -3.0f + 0.1f * float(i), 1.0f});
+  std::vector<Detection> edge{box_at(0, 0, 0.6f)};
+  AltitudeRefineOptions ring = keep();
+  ring.max_extent_m = 0;  // the strip is 1.6 m long inside the footprint: let only the ring decide
+  ring.ring_m = 1.0;
+  ring.ring_ratio = 1.0;  // 17 returns inside the footprint, 20 in the ring
+  CHECK(refine_altitude(edge, pts.data(), pts.size(), AnchorConfig{}, ring) == 0);
+  CHECK(edge[0].box.z == 0.6f);  // rejected: more returns at its height just outside than inside
+  AltitudeRefineOptions no_ring = ring;
+  no_ring.ring_m = 0;
+  std::vector<Detection> again{box_at(0, 0, 0.6f)};
+  CHECK(refine_altitude(again, pts.data(), pts.size(), AnchorConfig{}, no_ring) == 1);
+  CHECK(again[0].box.z == Approx(1.0f));
+  // Two drones 1.2 m apart at the same height, 8 returns each: with ratio 2 both keep their cluster.
+  std::vector<P> two;
+  for (int i = 0; i < 8; ++i) {
+    two.push_back({10.0f + 0.05f * float(i % 4), 0.05f * float(i / 4), 2.0f});
+    two.push_back({11.2f + 0.05f * float(i % 4), 0.05f * float(i / 4), 2.0f});
+  }
+  std::vector<Detection> pair{box_at(10.1f, 0, 1.2f), box_at(11.3f, 0, 1.2f)};
+  AltitudeRefineOptions r = on();
+  r.ring_m = 1.0;
+  CHECK(refine_altitude(pair, two.data(), two.size(), AnchorConfig{}, r) == 2);
+  REQUIRE(pair.size() == 2);
+  CHECK(pair[0].box.z == Approx(2.0f));
+  CHECK(pair[1].box.z == Approx(2.0f));
+}
+
 TEST_CASE("bad refinement options are named", "[refine_altitude]") {
   AltitudeRefineOptions o = on();
   o.window_m = 0;
@@ -160,6 +191,10 @@ TEST_CASE("bad refinement options are named", "[refine_altitude]") {
   o.guard_m = -0.1;
   CHECK_THROWS_WITH(refine_altitude(dets, p.data(), p.size(), AnchorConfig{}, o),
                     Catch::Matchers::Contains("guard >= 0"));
+  o = on();
+  o.ring_ratio = -1;
+  CHECK_THROWS_WITH(refine_altitude(dets, p.data(), p.size(), AnchorConfig{}, o),
+                    Catch::Matchers::Contains("ring ratio >= 0"));
   o = on();
   o.max_extent_m = NAN;
   CHECK_THROWS_WITH(refine_altitude(dets, p.data(), p.size(), AnchorConfig{}, o),

@@ -55,6 +55,9 @@ options:
                         (default 1.0; 0 turns the test off)
   --cluster-guard R     and the 0.5 m just below and above it hold at most R times its points
                         (default 0.25; a negative R turns the test off)
+  --cluster-ring M      and the returns within M metres around its footprint at its height
+                        number at most --cluster-ring-ratio R times its points (default M 0:
+                        off; R 2)
   --keep-unsupported    keep a box with no drone-like cluster, at the network's z (default:
                         drop it; --drop-unsupported)
   --range x0,y0,z0,x1,y1,z1
@@ -159,6 +162,13 @@ int main(int argc, char** argv) {
     } else if (a == "--cluster-guard") {
       refine.guard_ratio = parse_numbers(a, value(), 1)[0];
       if (!std::isfinite(refine.guard_ratio)) usage_error("--cluster-guard must be a finite number");
+    } else if (a == "--cluster-ring") {
+      refine.ring_m = parse_numbers(a, value(), 1)[0];
+      if (!std::isfinite(refine.ring_m)) usage_error("--cluster-ring must be a finite number");
+    } else if (a == "--cluster-ring-ratio") {
+      refine.ring_ratio = parse_numbers(a, value(), 1)[0];
+      if (!(refine.ring_ratio >= 0) || !std::isfinite(refine.ring_ratio))
+        usage_error("--cluster-ring-ratio must be a finite number >= 0");
     } else if (a == "--drop-unsupported") {
       refine.drop_unsupported = true;
     } else if (a == "--keep-unsupported") {

@@ -36,6 +36,12 @@ struct AltitudeRefineOptions {
   double max_extent_m = 1.0;
   double guard_m = 0.5;
   double guard_ratio = 0.25;
+  // And nothing much beside it at its height: the returns within ring_m outside the footprint
+  // with z within 0.1 m of the window's are at most ring_ratio times the window's count (a roof
+  // edge or a wall continues past the footprint; a second drone a metre away has about as many
+  // returns as the first, hence a ratio above 1). ring_m <= 0 turns the test off.
+  double ring_m = 0.0;
+  double ring_ratio = 2.0;
   // A detection with no accepted cluster: true (the default) drops it: no drone-like returns
   // inside the box, nothing to place in 3D; false keeps it with the network's z.
   bool drop_unsupported = true;
@@ -45,6 +51,9 @@ struct AltitudeRefineOptions {
       throw std::invalid_argument("altitude refinement needs search > 0, window > 0 and min points >= 1 (got " +
                                   std::to_string(search_m) + ", " + std::to_string(window_m) + ", " +
                                   std::to_string(min_points) + ")");
+    if (!std::isfinite(ring_m) || !(ring_ratio >= 0) || !std::isfinite(ring_ratio))
+      throw std::invalid_argument("altitude refinement needs a finite ring and a ring ratio >= 0 (got " +
+                                  std::to_string(ring_m) + ", " + std::to_string(ring_ratio) + ")");
     if (!std::isfinite(max_extent_m) || !std::isfinite(guard_ratio) || !(guard_m >= 0) || !std::isfinite(guard_m))
       throw std::invalid_argument("altitude refinement needs finite max extent and guard ratio and a guard >= 0 (got " +
                                   std::to_string(max_extent_m) + ", " + std::to_string(guard_ratio) + ", " +
@@ -65,12 +74,14 @@ struct AltitudeRefineScratch {
   };
   std::vector<FootprintPoint> points;
   std::vector<Window> windows;
+  std::vector<double> ring;  // heights of the returns in the ring around the footprint, sorted
 };
 
 /// For each detection: the points (any type with float x, y, z) inside its rotated BEV
 /// footprint (l x w at yaw); the windows [z_i, z_i + window_m] inside +-search_m of its z,
 /// tried from the most points down (ties: the window whose centre is nearest the network's z);
-/// the first that holds at least min_points and looks like a drone (max_extent_m, guard_ratio)
+/// the first that holds at least min_points and looks like a drone (max_extent_m, guard_ratio,
+/// ring_m)
 /// is the cluster: the box's z becomes the median z of its points and `layer` the anchor layer
 /// containing the new z (clamped to the layers). A detection without a cluster keeps its z, or
 /// is removed with drop_unsupported. Returns how many boxes moved (removed ones not counted).
@@ -85,21 +96,29 @@ int refine_altitude(std::vector<Detection>& dets, const Point* points, std::size
   int moved = 0;
   std::vector<FootprintPoint>& fp = scratch.points;
   std::vector<Window>& windows = scratch.windows;
+  std::vector<double>& ring = scratch.ring;
   std::size_t kept = 0;
   for (std::size_t k = 0; k < dets.size(); ++k) {
     Detection d = dets[k];
     const double c = std::cos(double(d.box.yaw)), s = std::sin(double(d.box.yaw));
     const double hl = d.box.l / 2.0, hw = d.box.w / 2.0, z0 = d.box.z;
     const double reach = opt.search_m + opt.window_m + opt.guard_m;  // windows plus their guard shells
+    const double ring_m = std::max(0.0, opt.ring_m);
     fp.clear();
+    ring.clear();
     for (std::size_t i = 0; i < n; ++i) {
       const double dx = double(points[i].x) - d.box.x, dy = double(points[i].y) - d.box.y;
       const double u = c * dx + s * dy, v = -s * dx + c * dy;  // in the box's frame
-      if (std::abs(u) > hl || std::abs(v) > hw) continue;
+      if (std::abs(u) > hl + ring_m || std::abs(v) > hw + ring_m) continue;
       const double pz = points[i].z;
-      if (std::abs(pz - z0) <= reach) fp.push_back({pz, u, v});
+      if (std::abs(pz - z0) > reach) continue;
+      if (std::abs(u) > hl || std::abs(v) > hw)
+        ring.push_back(pz);
+      else
+        fp.push_back({pz, u, v});
     }
     std::sort(fp.begin(), fp.end(), [](const FootprintPoint& a, const FootprintPoint& b) { return a.z < b.z; });
+    std::sort(ring.begin(), ring.end());
     // Windows start at a point within the search; [first, last] are their point ranges.
     windows.clear();
     for (std::size_t i = 0, j = 0; i < fp.size(); ++i) {
@@ -133,6 +152,11 @@ int refine_altitude(std::vector<Detection>& dets, const Point* points, std::size
                                             [](double z, const FootprintPoint& p) { return z < p.z; });
         const std::size_t shells = std::size_t(above - below) - count;
         if (double(shells) > opt.guard_ratio * double(count)) continue;
+      }
+      if (ring_m > 0) {
+        const auto r0 = std::lower_bound(ring.begin(), ring.end(), fp[w.first].z - 0.1);
+        const auto r1 = std::upper_bound(ring.begin(), ring.end(), fp[w.last].z + 0.1);
+        if (double(r1 - r0) > opt.ring_ratio * double(count)) continue;
       }
       cluster = &w;
       break;
