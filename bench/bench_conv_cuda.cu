@@ -448,6 +448,10 @@ struct SparseBackbone {
   std::vector<scu::DeviceSparseTensor<T>> act;
   scu::DeviceSiteIndex index[3], cat_index;
   std::vector<double> layer_us;
+  // Capped capacities (ConvOptions / ConcatOptions::max_output_sites), -1: the bounds. The
+  // capped graph variant sets them from an exact pass, as the detector's network does.
+  int64_t cap_block[3] = {-1, -1, -1}, cap_up[3] = {-1, -1, -1}, cap_cat = -1;
+  scu::DeviceBuffer<int32_t> overflow{1};
 
   explicit SparseBackbone(const sc::SparseTensor<float>& host) : act(L.size()) {
     for (size_t i = 0; i < L.size(); ++i) {
@@ -472,7 +476,9 @@ struct SparseBackbone {
       o.relu = true;
       o.input_index = blk > 0 ? &index[blk - 1] : nullptr;
       o.output_index = &index[blk];
-      scu::sparse_conv2d_into(ctx, *x, w[li].get(), b[li].get(), L[li].cout, params_of(L[li]), act[li], o);
+      scu::ConvOptions oc = o;
+      if (cap_block[blk] >= 0) oc.max_output_sites = cap_block[blk], oc.overflow = overflow.data();
+      scu::sparse_conv2d_into(ctx, *x, w[li].get(), b[li].get(), L[li].cout, params_of(L[li]), act[li], oc);
       x = &act[li];
       mark(++li);
       while (L[li].kind == 1) {
@@ -488,10 +494,13 @@ struct SparseBackbone {
       scu::ConvOptions o;
       o.relu = true;
       o.input_index = &index[u];
+      if (cap_up[u] >= 0) o.max_output_sites = cap_up[u], o.overflow = overflow.data();
       scu::sparse_conv_transpose2d_into(ctx, *block_out[u], w[li].get(), b[li].get(), 128, params_of(L[li]), up[u], o);
       mark(li + 1);
     }
-    scu::sparse_concat_into<T>(ctx, {&up[0], &up[1], &up[2]}, cat, &cat_index);
+    scu::ConcatOptions co;
+    if (cap_cat >= 0) co.max_output_sites = cap_cat, co.overflow = overflow.data();
+    scu::sparse_concat_into<T>(ctx, {&up[0], &up[1], &up[2]}, cat, &cat_index, {}, co);
     mark(li + 1);
     scu::ConvOptions o;
     scu::submanifold_conv2d_into(ctx, cat, cat_index, w[li].get(), b[li].get(), 420, params_of(L[li]), head, o);
@@ -500,12 +509,28 @@ struct SparseBackbone {
 };
 
 template <class T>
-void bench_sparse_backbone(benchmark::State& state, bool uniform, bool graph) {
+void bench_sparse_backbone(benchmark::State& state, bool uniform, bool graph, bool capped = false) {
   const bool half = std::is_same<T, __half>::value;
   SparseBackbone<T> net(scene(64, uniform));
   net.ctx.site_count = scu::SiteCount::device;
   net.run();
   SCATTERCONV_CUDA_CHECK(cudaStreamSynchronize(g_stream));
+  if (capped) {  // capacities of 1.25 x the sites + 64, in 256s (the detector network's rule)
+    const auto cap_of = [&](const scu::DeviceSparseTensor<T>& t) {
+      const int64_t n = scu::to_host(net.ctx, t).num_sites();
+      return (int64_t(1.25 * double(n)) + 64 + 255) / 256 * 256;
+    };
+    size_t li = 0;
+    for (int blk = 0; blk < 3; ++blk) {
+      net.cap_block[blk] = cap_of(net.act[li]);
+      do ++li; while (net.L[li].kind == 1);
+    }
+    for (int u = 0; u < 3; ++u) net.cap_up[u] = cap_of(net.up[u]);
+    net.cap_cat = cap_of(net.cat);
+    SCATTERCONV_CUDA_CHECK(cudaMemset(net.overflow.data(), 0, sizeof(int32_t)));
+    net.run();
+    SCATTERCONV_CUDA_CHECK(cudaStreamSynchronize(g_stream));
+  }
   // FLOPs of the active pairs of every layer, from the sites the GPU produced.
   double flops = 0, bytes = 0;
   {
@@ -576,9 +601,14 @@ void bench_sparse_backbone(benchmark::State& state, bool uniform, bool graph) {
     us = median_us([&] { SCATTERCONV_CUDA_CHECK(cudaGraphLaunch(exec, g_stream)); });
     cudaGraphExecDestroy(exec);
     cudaGraphDestroy(g);
+    if (capped) {
+      int32_t flag = 0;
+      SCATTERCONV_CUDA_CHECK(cudaMemcpy(&flag, net.overflow.data(), sizeof flag, cudaMemcpyDeviceToHost));
+      if (flag) state.SkipWithError("a capped capacity overflowed");
+    }
   }
   // Per-layer eager profile (once, for the notes).
-  if (!graph && !uniform) {
+  if (!graph && !uniform && !capped) {
     const size_t marks = net.L.size() + 2;
     std::vector<cudaEvent_t> ev(marks);
     for (auto& e : ev) cudaEventCreate(&e);
@@ -602,7 +632,7 @@ void bench_sparse_backbone(benchmark::State& state, bool uniform, bool graph) {
   }
   report(state,
          std::string("backbone sparse ") + type_name<T>() + (uniform ? " uniform" : " lidar") +
-             (graph ? " graph" : " eager"),
+             (graph ? (capped ? " graph capped" : " graph") : " eager"),
          us, flops, bytes, half);
 }
 
@@ -738,6 +768,10 @@ void register_all() {
       const std::string sfx = std::string(uniform ? "uniform" : "lidar") + (graph ? "/graph" : "/eager");
       reg("backbone/sparse/fp32/" + sfx, [=](benchmark::State& s) { bench_sparse_backbone<float>(s, uniform, graph); });
       reg("backbone/sparse/fp16/" + sfx, [=](benchmark::State& s) { bench_sparse_backbone<__half>(s, uniform, graph); });
+      if (graph) {
+        reg("backbone/sparse/fp32/" + sfx + "-capped", [=](benchmark::State& s) { bench_sparse_backbone<float>(s, uniform, true, true); });
+        reg("backbone/sparse/fp16/" + sfx + "-capped", [=](benchmark::State& s) { bench_sparse_backbone<__half>(s, uniform, true, true); });
+      }
     }
 #if defined(SCATTERCONV_BENCH_CUDNN)
   for (bool graph : {false, true}) {
