@@ -16,6 +16,7 @@
 #include <random>
 #include <set>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <scatterconv/cuda/scatterconv_cuda.cuh>
@@ -97,16 +98,21 @@ template <>
 SparseTensor<float> convert<float>(const SparseTensor<float>& t) {
   return t;
 }
+// t's grid and sites with other features (another element type).
+template <class A, class B>
+SparseTensor<B> with_features(const SparseTensor<A>& t, std::vector<B> features) {
+  SparseTensor<B> r;
+  r.batch = t.batch;
+  r.height = t.height;
+  r.width = t.width;
+  r.channels = t.channels;
+  r.coords = t.coords;
+  r.features = std::move(features);
+  return r;
+}
 template <>
 SparseTensor<__half> convert<__half>(const SparseTensor<float>& t) {
-  SparseTensor<__half> h;
-  h.batch = t.batch;
-  h.height = t.height;
-  h.width = t.width;
-  h.channels = t.channels;
-  h.coords = t.coords;
-  h.features = to_half(t.features);
-  return h;
+  return with_features(t, to_half(t.features));
 }
 
 template <class T>
@@ -610,14 +616,7 @@ std::vector<int32_t> download_index(const scu::DeviceSiteIndex& ix) {
 
 template <class T>
 SparseTensor<float> to_float_tensor(const SparseTensor<T>& t) {
-  SparseTensor<float> f;
-  f.batch = t.batch;
-  f.height = t.height;
-  f.width = t.width;
-  f.channels = t.channels;
-  f.coords = t.coords;
-  f.features = to_float(t.features);
-  return f;
+  return with_features(t, to_float(t.features));
 }
 
 template <class T>
