@@ -46,9 +46,9 @@
 #   step over its second half (after the loaders' prefetched batches, 2 per worker, are used
 #   up, so that a run bound by data loading is measured as such)
 #   (training plus waiting for data); the run then gets --epochs = what fits --max-minutes
-#   (validation counted as 40% of an epoch's training time divided by --val-every, a margin
-#   measured on nothing better than the first run), so that the one-cycle schedule ends inside
-#   the budget instead of being cut at its peak.
+#   (a validation counted as 1.4 epochs of training, divided by --val-every: measured in session
+#   4 with --val-frames 320 and --frames 1280 at batch 16; other ratios of validation to training
+#   frames move it), so that the one-cycle schedule ends inside the budget instead of being cut.
 #   The run directory (--run-dir, default build-train/run: git-ignored, so it stays on the
 #   machine between calls while the machine is warm) keeps the fp32 checkpoints; --resume
 #   goes on from its checkpoint_last.pt (same options). A fresh machine starts bare.
@@ -187,7 +187,9 @@ head = next(json.loads(l[l.index("{"):]) for l in open(sys.argv[4]) if '"steps_p
 steps.sort()
 step_s = steps[len(steps) // 2]
 left = float(sys.argv[2]) * 60 - (time.time() - float(sys.argv[3])) - 45  # export + copy margin
-epoch_s = head["steps_per_epoch"] * step_s * (1 + 0.4 / max(1, int(sys.argv[5])))
+# A validation costs 1.4 epochs of training (session 4, H200: 7.3 s for 320 frames against 5.1 s
+# for an 80-step epoch of batch 16); it runs every --val-every epochs.
+epoch_s = head["steps_per_epoch"] * step_s * (1 + 1.4 / max(1, int(sys.argv[5])))
 print(max(1, int(left // epoch_s)), round(step_s, 4), head["steps_per_epoch"])
 PY
 )
