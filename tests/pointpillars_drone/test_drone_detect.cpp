@@ -110,6 +110,12 @@ TEST_CASE("drone-detect rejects bad arguments and bad files with a message", "[d
   r = run("--weights w --sensor-transform 2,0,0,0,0,1,0,0,0,0,1,0,0,0,0,1 x.las");
   REQUIRE(r.first == 2);
   REQUIRE_THAT(r.second, Catch::Matchers::Contains("not rigid"));
+  r = run("--weights w --cluster-ring-ratio -1 x.las");
+  REQUIRE(r.first == 2);
+  REQUIRE_THAT(r.second, Catch::Matchers::Contains("--cluster-ring-ratio must be a finite number >= 0"));
+  r = run("--weights w --cluster-extent nan x.las");
+  REQUIRE(r.first == 2);
+  REQUIRE_THAT(r.second, Catch::Matchers::Contains("--cluster-extent"));
   r = run("--weights " + work + "/missing.safetensors x.las");
   REQUIRE(r.first == 1);
   REQUIRE_THAT(r.second, Catch::Matchers::Contains("missing.safetensors"));
