@@ -239,6 +239,10 @@ int cmd_dataset(Args& a, const std::string& cmdline) {
   for (const auto& s : out)
     std::printf("%s [%s]: %lld frames, %lld points, %lld boxes (%lld hard cases) -> %s\n", s.name.c_str(), s.split.c_str(),
                 (long long)s.frames, (long long)s.points, (long long)s.boxes, (long long)s.hard_cases, s.las.c_str());
+  for (const auto& s : out)  // legal, but rarely meant: e.g. a monitor facing away from its scene
+    if (s.points == 0)
+      std::fprintf(stderr, "drone-twin: warning: sequence %s has no returns at all (is the scene in the sensor's view?)\n",
+                   s.name.c_str());
   return 0;
 }
 
