@@ -1,0 +1,63 @@
+"""Rewrite the config a weights file carries, tensors untouched: the operating point chosen on
+the validation sequences (post.score_threshold) and the twinset path as the repository names it
+(data.twinset). How models/ppdrone_drone.safetensors is made from a GPU call's
+model_best_fp16.safetensors (docs/training.md, "Shipping a model"):
+
+    python3 -m ppdrone.retag model_best_fp16.safetensors models/ppdrone_drone.safetensors \
+        --score-threshold 0.3 --twinset build-data/twinset60k
+
+Interpreter: any python3 with numpy (the file is read and written by ppdrone.safetensors_io;
+torch is not needed). Refuses a threshold outside (0, 1), a file without the exporter's config,
+and leaves a file whose metadata still names an absolute path (say --twinset) unwritten.
+"""
+import argparse
+import json
+import os
+import sys
+
+from ppdrone import safetensors_io
+from ppdrone.config import Config
+
+
+def retag(src: str, dst: str, score_threshold=None, twinset=None) -> dict:
+    tensors, meta = safetensors_io.load_file(src)
+    if "config" not in meta:
+        raise ValueError(f"{src}: no 'config' in the metadata (not a ppdrone.export file)")
+    cfg = Config.from_json(meta["config"])
+    if score_threshold is not None:
+        if not (0.0 < score_threshold < 1.0):
+            raise ValueError(f"--score-threshold {score_threshold}: must lie in (0, 1)")
+        cfg.post.score_threshold = float(score_threshold)
+    if twinset is not None:
+        cfg.data.twinset = twinset
+    cfg.validate()
+    meta = dict(meta)
+    meta["config"] = cfg.to_json()
+    absolute = sorted(k for k, v in meta.items() if any(p in v for p in ('"/work/', '"/root/', '"/home/', '"/tmp/')))
+    if absolute:
+        raise ValueError(f"{src}: the metadata ({', '.join(absolute)}) still names an absolute path "
+                         f"(data.twinset is {cfg.data.twinset!r}): give --twinset as the repository names it")
+    tmp = dst + ".tmp"
+    safetensors_io.save_file(tmp, tensors, meta)
+    os.replace(tmp, dst)
+    return {"out": dst, "tensors": len(tensors), "score_threshold": cfg.post.score_threshold,
+            "twinset": cfg.data.twinset}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description="Rewrite a weights file's config (operating point, twinset path).")
+    ap.add_argument("src")
+    ap.add_argument("dst")
+    ap.add_argument("--score-threshold", type=float, default=None)
+    ap.add_argument("--twinset", default=None, help="data.twinset as the repository names it, e.g. build-data/twinset60k")
+    a = ap.parse_args(argv)
+    try:
+        print(json.dumps(retag(a.src, a.dst, a.score_threshold, a.twinset)))
+    except (OSError, ValueError) as e:
+        print(f"ppdrone.retag: {e}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,58 @@
+"""ppdrone.retag: the config in a weights file's metadata rewritten, the tensors byte for byte the
+same; bad thresholds, foreign files and absolute paths refused with a message.
+
+Interpreter: /usr/bin/python3 with Debian's python3-torch, or any python3 with torch >= 1.13.
+"""
+import json
+
+import numpy as np
+import pytest
+
+from ppdrone import safetensors_io
+from ppdrone.config import Config, tiny_config
+from ppdrone.export import export_model, random_model
+from ppdrone.retag import main, retag
+
+
+def exported(tmp_path, twinset="/work/main/build-data/twinset60k"):
+    cfg = tiny_config()
+    cfg.data.twinset = twinset
+    model = random_model(cfg, 3)
+    path = str(tmp_path / "best.safetensors")
+    export_model(model, path, fp16=True)
+    return path
+
+
+def test_rewrites_config_keeps_tensors(tmp_path):
+    src = exported(tmp_path)
+    dst = str(tmp_path / "shipped.safetensors")
+    out = retag(src, dst, score_threshold=0.3, twinset="build-data/twinset60k")
+    assert out["score_threshold"] == 0.3 and out["twinset"] == "build-data/twinset60k"
+    t0, m0 = safetensors_io.load_file(src)
+    t1, m1 = safetensors_io.load_file(dst)
+    assert sorted(t0) == sorted(t1)
+    for k in t0:
+        assert t0[k].dtype == t1[k].dtype and np.array_equal(t0[k], t1[k]), k
+    c0, c1 = Config.from_json(m0["config"]), Config.from_json(m1["config"])
+    assert c1.post.score_threshold == 0.3 and c1.data.twinset == "build-data/twinset60k"
+    c0.post.score_threshold, c0.data.twinset = 0.3, "build-data/twinset60k"
+    assert json.loads(c0.to_json()) == json.loads(c1.to_json())  # nothing else changed
+    assert {k: v for k, v in m0.items() if k != "config"} == {k: v for k, v in m1.items() if k != "config"}
+    assert b"/work/" not in open(dst, "rb").read()
+
+
+def test_refusals(tmp_path, capsys):
+    src = exported(tmp_path)
+    dst = str(tmp_path / "x.safetensors")
+    with pytest.raises(ValueError, match=r"must lie in \(0, 1\)"):
+        retag(src, dst, score_threshold=1.5, twinset="t")
+    with pytest.raises(ValueError, match="absolute path"):
+        retag(src, dst, score_threshold=0.3)  # the twinset still names /work/...
+    foreign = str(tmp_path / "foreign.safetensors")
+    safetensors_io.save_file(foreign, {"a": np.zeros(2, np.float32)}, {"producer": "someone else"})
+    with pytest.raises(ValueError, match="no 'config'"):
+        retag(foreign, dst)
+    assert not (tmp_path / "x.safetensors").exists()
+    assert main([src, dst, "--score-threshold", "0"]) == 1
+    assert "ppdrone.retag:" in capsys.readouterr().err
+    assert main([src, dst, "--twinset", "build-data/t"]) == 0
