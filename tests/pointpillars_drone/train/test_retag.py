@@ -14,9 +14,10 @@ from ppdrone.export import export_model, random_model
 from ppdrone.retag import main, retag
 
 
-def exported(tmp_path, twinset="/work/main/build-data/twinset60k"):
+def exported(tmp_path):
+    """A tiny model whose config names its twinset by an absolute path, as a GPU call writes it."""
     cfg = tiny_config()
-    cfg.data.twinset = twinset
+    cfg.data.twinset = str(tmp_path / "build-data" / "twinset60k")
     model = random_model(cfg, 3)
     path = str(tmp_path / "best.safetensors")
     export_model(model, path, fp16=True)
@@ -38,7 +39,7 @@ def test_rewrites_config_keeps_tensors(tmp_path):
     c0.post.score_threshold, c0.data.twinset = 0.3, "build-data/twinset60k"
     assert json.loads(c0.to_json()) == json.loads(c1.to_json())  # nothing else changed
     assert {k: v for k, v in m0.items() if k != "config"} == {k: v for k, v in m1.items() if k != "config"}
-    assert b"/work/" not in open(dst, "rb").read()
+    assert str(tmp_path).encode() not in open(dst, "rb").read()
 
 
 def test_refusals(tmp_path, capsys):
@@ -46,8 +47,8 @@ def test_refusals(tmp_path, capsys):
     dst = str(tmp_path / "x.safetensors")
     with pytest.raises(ValueError, match=r"must lie in \(0, 1\)"):
         retag(src, dst, score_threshold=1.5, twinset="t")
-    with pytest.raises(ValueError, match="absolute path"):
-        retag(src, dst, score_threshold=0.3)  # the twinset still names /work/...
+    with pytest.raises(ValueError, match=r"absolute paths \(config\.data\.twinset = "):
+        retag(src, dst, score_threshold=0.3)  # the twinset is still the absolute one
     foreign = str(tmp_path / "foreign.safetensors")
     safetensors_io.save_file(foreign, {"a": np.zeros(2, np.float32)}, {"producer": "someone else"})
     with pytest.raises(ValueError, match="no 'config'"):

@@ -8,7 +8,7 @@ model_best_fp16.safetensors (docs/training.md, "Shipping a model"):
 
 Interpreter: any python3 with numpy (the file is read and written by ppdrone.safetensors_io;
 torch is not needed). Refuses a threshold outside (0, 1), a file without the exporter's config,
-and leaves a file whose metadata still names an absolute path (say --twinset) unwritten.
+and leaves a file whose config still holds an absolute path (say --twinset) unwritten.
 """
 import argparse
 import json
@@ -17,6 +17,18 @@ import sys
 
 from ppdrone import safetensors_io
 from ppdrone.config import Config
+
+
+def absolute_paths(node, where="config"):
+    """The entries of a JSON config whose string value is an absolute path (a machine's own)."""
+    if isinstance(node, dict):
+        for k, v in node.items():
+            yield from absolute_paths(v, f"{where}.{k}")
+    elif isinstance(node, list):
+        for i, v in enumerate(node):
+            yield from absolute_paths(v, f"{where}[{i}]")
+    elif isinstance(node, str) and os.path.isabs(node):
+        yield f"{where} = {node!r}"
 
 
 def retag(src: str, dst: str, score_threshold=None, twinset=None) -> dict:
@@ -33,10 +45,10 @@ def retag(src: str, dst: str, score_threshold=None, twinset=None) -> dict:
     cfg.validate()
     meta = dict(meta)
     meta["config"] = cfg.to_json()
-    absolute = sorted(k for k, v in meta.items() if any(p in v for p in ('"/work/', '"/root/', '"/home/', '"/tmp/')))
+    absolute = sorted(absolute_paths(json.loads(meta["config"])))
     if absolute:
-        raise ValueError(f"{src}: the metadata ({', '.join(absolute)}) still names an absolute path "
-                         f"(data.twinset is {cfg.data.twinset!r}): give --twinset as the repository names it")
+        raise ValueError(f"{src}: the config still names absolute paths ({', '.join(absolute)}): "
+                         f"give --twinset as the repository names it")
     tmp = dst + ".tmp"
     safetensors_io.save_file(tmp, tensors, meta)
     os.replace(tmp, dst)
