@@ -104,18 +104,17 @@ TEST_CASE("drone-detect rejects bad arguments and bad files with a message", "[d
   REQUIRE(r.first == 1);
   REQUIRE_THAT(r.second, Catch::Matchers::Contains("x.las"));
   REQUIRE_THAT(r.second, !Catch::Matchers::Contains("safetensors"));
-  r = run("--weights w --window -5 x.las");
-  REQUIRE(r.first == 2);
-  REQUIRE_THAT(r.second, Catch::Matchers::Contains("--window must be a positive"));
-  r = run("--weights w --sensor-transform 2,0,0,0,0,1,0,0,0,0,1,0,0,0,0,1 x.las");
-  REQUIRE(r.first == 2);
-  REQUIRE_THAT(r.second, Catch::Matchers::Contains("not rigid"));
-  r = run("--weights w --cluster-ring-ratio -1 x.las");
-  REQUIRE(r.first == 2);
-  REQUIRE_THAT(r.second, Catch::Matchers::Contains("--cluster-ring-ratio must be a finite number >= 0"));
-  r = run("--weights w --cluster-extent nan x.las");
-  REQUIRE(r.first == 2);
-  REQUIRE_THAT(r.second, Catch::Matchers::Contains("--cluster-extent"));
+  // Bad arguments: exit status 2 and a message naming the option.
+  const auto usage_error = [&](const std::string& args, const std::string& message) {
+    INFO("drone-detect " << args);
+    const auto u = run(args);
+    CHECK(u.first == 2);
+    CHECK_THAT(u.second, Catch::Matchers::Contains(message));
+  };
+  usage_error("--weights w --window -5 x.las", "--window must be a positive");
+  usage_error("--weights w --sensor-transform 2,0,0,0,0,1,0,0,0,0,1,0,0,0,0,1 x.las", "not rigid");
+  usage_error("--weights w --cluster-ring-ratio -1 x.las", "--cluster-ring-ratio must be a finite number >= 0");
+  usage_error("--weights w --cluster-extent nan x.las", "--cluster-extent");
   r = run("--weights " + work + "/missing.safetensors x.las");
   REQUIRE(r.first == 1);
   REQUIRE_THAT(r.second, Catch::Matchers::Contains("missing.safetensors"));
