@@ -124,8 +124,7 @@ int main(int argc, char** argv) {
   std::vector<std::string> files;
   FrameSplitter::Options frames;
   double score_threshold = NAN;
-  bool refine_altitude = true;
-  AltitudeRefineOptions refine;
+  AltitudeRefineOptions refine;  // --refine-altitude, --cluster-*, --keep-unsupported
   std::vector<double> range;
   bool timing = false;
   alerts::LiveOptions live;  // --tracker, --tracks, --alerts, --alert-port, --realtime, ...
@@ -153,22 +152,18 @@ int main(int argc, char** argv) {
     } else if (a == "--score-threshold") {
       score_threshold = parse_numbers(a, value(), 1)[0];
     } else if (a == "--refine-altitude") {
-      refine_altitude = true;
+      refine.enabled = true;
     } else if (a == "--no-refine-altitude") {
-      refine_altitude = false;
+      refine.enabled = false;
     } else if (a == "--cluster-extent") {
-      refine.max_extent_m = parse_numbers(a, value(), 1)[0];
-      if (!std::isfinite(refine.max_extent_m)) usage_error("--cluster-extent must be a finite number");
+      refine.max_extent_m = parse_numbers(a, value(), 1)[0];  // parse_numbers refuses non-finite values
     } else if (a == "--cluster-guard") {
       refine.guard_ratio = parse_numbers(a, value(), 1)[0];
-      if (!std::isfinite(refine.guard_ratio)) usage_error("--cluster-guard must be a finite number");
     } else if (a == "--cluster-ring") {
       refine.ring_m = parse_numbers(a, value(), 1)[0];
-      if (!std::isfinite(refine.ring_m)) usage_error("--cluster-ring must be a finite number");
     } else if (a == "--cluster-ring-ratio") {
       refine.ring_ratio = parse_numbers(a, value(), 1)[0];
-      if (!(refine.ring_ratio >= 0) || !std::isfinite(refine.ring_ratio))
-        usage_error("--cluster-ring-ratio must be a finite number >= 0");
+      if (!(refine.ring_ratio >= 0)) usage_error("--cluster-ring-ratio must be a finite number >= 0");
     } else if (a == "--drop-unsupported") {
       refine.drop_unsupported = true;
     } else if (a == "--keep-unsupported") {
@@ -213,7 +208,6 @@ int main(int argc, char** argv) {
     if (device == "cpu" && precision != "fp32") usage_error("--precision " + precision + " needs --device cuda");
     DetectorOptions detector_options;
     detector_options.refine_altitude = refine;
-    detector_options.refine_altitude.enabled = refine_altitude;
     if (device == "cuda") {
       detector_options.device = Device::cuda;
       detector_options.cuda.precision = parse_precision(precision);
