@@ -635,7 +635,8 @@ class NetworkGpu final : public NetworkGpuBase {
   bool settle_capacities() {
     if (!speculative()) return false;
     const int32_t* c = counts_host_.data();
-    std::vector<int64_t> caps = site_cap_;
+    std::vector<int64_t>& caps = next_cap_;  // kept across frames: no allocation per frame
+    caps.assign(site_cap_.begin(), site_cap_.end());
     if (c[kOverflow]) {
       for (int i = 0; i < n_sites_; ++i) caps[size_t(i)] = std::max(caps[size_t(i)], capacity_for(i, c[kNeeded + i]));
       if (caps == site_cap_) {  // no count asks for more: not possible, but never loop
@@ -1145,7 +1146,7 @@ class NetworkGpu final : public NetworkGpuBase {
   // site capacities (settle_capacities): per capped layer its bound, the capacity the graphs
   // are captured with, the capacity forward() last gave it; the window of needed counts
   int n_sites_ = 0;
-  std::vector<int64_t> site_bound_, site_cap_, site_seen_;
+  std::vector<int64_t> site_bound_, site_cap_, site_seen_, next_cap_;
   bool capping_ = false;      // forward() passes site_cap_ (a capture with speculative capacities)
   bool speculating_ = false;  // site_cap_ follows the counts (after the first valid frame)
   std::vector<int32_t> history_;  // kCapacityWindow frames x n_sites_ needed counts, a ring
