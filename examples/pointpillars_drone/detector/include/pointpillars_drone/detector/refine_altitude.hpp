@@ -127,9 +127,12 @@ int refine_altitude(std::vector<Detection>& dets, const Point* points, std::size
       while (j + 1 < fp.size() && fp[j + 1].z - fp[i].z <= opt.window_m) ++j;
       if (int(j - i + 1) >= opt.min_points) windows.push_back({i, j, std::abs(0.5 * (fp[i].z + fp[j].z) - z0)});
     }
-    std::stable_sort(windows.begin(), windows.end(), [](const Window& a, const Window& b) {
+    // A total order (first breaks the remaining ties), so std::sort needs no stable_sort buffer.
+    std::sort(windows.begin(), windows.end(), [](const Window& a, const Window& b) {
       const std::size_t ca = a.last - a.first, cb = b.last - b.first;
-      return ca != cb ? ca > cb : a.gap < b.gap;
+      if (ca != cb) return ca > cb;
+      if (a.gap != b.gap) return a.gap < b.gap;
+      return a.first < b.first;
     });
     const Window* cluster = nullptr;
     for (const Window& w : windows) {
