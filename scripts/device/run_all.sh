@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
 # Run on the device machine (the `run` tool), from the repository root, with .devdeps carried:
-#   bash scripts/device/run_all.sh [tests|bench|all|network] [benchmark filter]
+#   bash scripts/device/run_all.sh [tests|bench|all|network|build] [benchmark filter]
 # Builds the CUDA tests and benchmarks (scripts/device/superbuild, sm_90), runs the tests, then
 # the benchmarks; logs go to $OUT (or /tmp/out), a short summary is printed last. `network`:
-# only the detector's CUDA network (test_network_cuda, bench_detector_cuda).
+# only the detector's CUDA network (test_network_cuda, bench_detector_cuda). `build`: only builds
+# the two benchmarks (for scripts that run them their own way).
 # .devdeps needs nlohmann-json for the detector parts: bash scripts/device/devdeps_json.sh (here).
 # $OUT holds at most 8 files (what the device tool brings back): env.txt, build.log (configure
 # and build), tests.log, tests_pillarizer.log, bench.json, bench.log, network.log (the network
@@ -51,6 +52,7 @@ case "$what" in
   tests) targets="test_cuda_ops test_pillarizer_cuda test_network_cuda" ;;
   bench) targets="bench_conv_cuda bench_detector_cuda" ;;
   network) targets="test_network_cuda bench_detector_cuda" ;;
+  build) targets="bench_conv_cuda bench_detector_cuda" ;;
   *) targets="test_cuda_ops test_pillarizer_cuda test_network_cuda bench_conv_cuda bench_detector_cuda" ;;
 esac
 ninja -C $build -j 16 $targets >> "$OUT/build.log" 2>&1 || { grep -B2 -A10 error "$OUT/build.log" | head -60; exit 1; }
@@ -62,7 +64,7 @@ if [ "$what" = tests ] || [ "$what" = all ]; then
   $build/test_pillarizer_cuda 2>&1 | tee "$OUT/tests_pillarizer.log" | tail -20
   summary="$summary; pillarizer: $(grep -E 'All tests passed|test cases' "$OUT/tests_pillarizer.log" | tail -1)"
 fi
-if [ "$what" != bench ]; then
+if [ "$what" != bench ] && [ "$what" != build ]; then
   # The CUDA network against the CPU one; the PyTorch parity fixture too when this machine's
   # torch can write it (ppdrone, examples/pointpillars_drone/train).
   parity=/tmp/parity_fixture

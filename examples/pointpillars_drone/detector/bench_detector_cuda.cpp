@@ -6,10 +6,11 @@
 // Frames: by default 8 Avia-like frames of the synthetic ray-cast scene of
 // examples/common/synthetic_sites.hpp (--points returns each), replayed in turn; with --las
 // the 100 ms frames with points of a LAS file (the CPU benchmark's reader, las_frames.hpp),
-// replayed in turn, with the pillars of each frame printed.
+// replayed in turn, with the pillars of each frame printed. The timed frames of each mode are an
+// NVTX range named "timed" (scripts/device/profile_detector.sh profiles them with ncu).
 //
 //   bench_detector_cuda [--weights FILE] [--las FILE] [--frames N] [--points N] [--score-threshold S]
-//                       [--json FILE]
+//                       [--scenes N] [--mode NAME/PREC]... [--json FILE]
 //
 // Without --weights: a random-weight model of the default config (random_model.hpp). With
 // random weights many anchors pass the score threshold, so the download and NMS times are
@@ -26,6 +27,7 @@
 #include <vector>
 
 #include <nlohmann/json.hpp>
+#include <nvtx3/nvToolsExt.h>
 
 #include "../../common/synthetic_sites.hpp"
 #include "pointpillars_drone/detector/detector.hpp"
@@ -40,13 +42,16 @@ namespace {
   std::fprintf(stderr,
                "bench_detector_cuda: %s\n"
                "usage: bench_detector_cuda [--weights FILE] [--las FILE] [--frames N] [--points N] "
-               "[--score-threshold S] [--json FILE]\n"
+               "[--score-threshold S] [--scenes N] [--mode NAME/PREC]... [--json FILE]\n"
                "  --weights FILE        safetensors model (default: a random model of the default config, seed 1)\n"
                "  --las FILE            replay the 100 ms frames with points of this LAS file (pillars per frame\n"
                "                        printed) instead of 8 synthetic Avia-like frames\n"
                "  --frames N            timed frames per mode, after a warm-up of every frame once (at least 10; default 100)\n"
                "  --points N            returns per synthetic frame (default 24000; not with --las)\n"
                "  --score-threshold S   the post-processing threshold (default: the model's)\n"
+               "  --scenes N            only the first N frames (synthetic or of the LAS file; e.g. to profile few)\n"
+               "  --mode NAME/PREC      run only this mode (repeatable), e.g. 'sparse eager/fp16' (default: all;\n"
+               "                        the names are the table's, the precisions fp16 and fp32)\n"
                "  --json FILE           also write the results as JSON\n",
                msg.c_str());
   std::exit(2);
@@ -87,7 +92,8 @@ Stats stats_of(std::vector<double> v) {
 
 int main(int argc, char** argv) {
   std::string weights, json_out, las;
-  int frames = 100, points = 24000;
+  std::vector<std::string> only;  // --mode filters
+  int frames = 100, points = 24000, max_scenes = 0;
   bool points_given = false;
   double score_threshold = NAN;
   for (int i = 1; i < argc; ++i) {
@@ -102,6 +108,8 @@ int main(int argc, char** argv) {
     else if (a == "--points") points = std::max(0, std::atoi(value().c_str())), points_given = true;
     else if (a == "--score-threshold") score_threshold = std::atof(value().c_str());
     else if (a == "--json") json_out = value();
+    else if (a == "--mode") only.push_back(value());
+    else if (a == "--scenes") max_scenes = std::max(1, std::atoi(value().c_str()));
     else if (a == "--help" || a == "-h") usage("the whole detector per frame on the GPU, by stage");
     else usage("unknown option " + a);
   }
@@ -128,6 +136,7 @@ int main(int argc, char** argv) {
       scenes = las_frames_with_points(las);
       if (scenes.empty()) throw std::runtime_error(las + " has no frame with points");
     }
+    if (max_scenes > 0 && size_t(max_scenes) < scenes.size()) scenes.resize(size_t(max_scenes));
     // Pillars per frame, from the CPU Pillarizer (the GPU pillarizers' counts are its, bit for bit).
     std::vector<int64_t> scene_points, scene_pillars;
     {
@@ -168,8 +177,16 @@ int main(int argc, char** argv) {
                           {"sparse graph, bound capacities", Precision::fp32, sparse, true, in_graph, false},
                           {"sparse eager", Precision::fp32, sparse, false, in_graph, true},
                           {"dense graph", Precision::fp32, dense, true, in_graph, true}};
+    for (const std::string& want : only) {
+      bool known = false;
+      for (const Mode& m : modes) known |= want == std::string(m.name) + "/" + precision_name(m.precision);
+      if (!known) usage("--mode " + want + " is not a mode of this benchmark (NAME/PREC, e.g. 'sparse eager/fp16')");
+    }
     std::vector<std::string> rows;
     for (const Mode& m : modes) {
+      if (!only.empty() && std::find(only.begin(), only.end(), std::string(m.name) + "/" + precision_name(m.precision)) ==
+                               only.end())
+        continue;
       CudaNetworkOptions o;
       o.precision = m.precision;
       o.backbone = m.backbone;
@@ -188,6 +205,9 @@ int main(int argc, char** argv) {
       int64_t allocations_warm = 0, captures_warm = 0, regrows_warm = 0;
       for (int f = 0; f < warmup + frames; ++f) {
         if (f == warmup) {
+          // The timed frames are one NVTX range "timed" (ncu --nvtx --nvtx-include "timed/"
+          // profiles them alone: not the warm-up, not the constructor's sizing pass).
+          nvtxRangePushA("timed");
           allocations_warm = cuda_allocation_count();
           captures_warm = gpu.graph_captures();
           regrows_warm = gpu.capacity_regrows();
@@ -211,6 +231,7 @@ int main(int argc, char** argv) {
         cands.push_back(gpu.last_candidates());
         dets.push_back(int64_t(d.size()));
       }
+      nvtxRangePop();
       const int64_t steady_allocations = cuda_allocation_count() - allocations_warm;
       const int64_t captures = gpu.graph_captures() - captures_warm, regrows = gpu.capacity_regrows() - regrows_warm;
       const Stats su = stats_of(up), sp = stats_of(pil), sn = stats_of(net), sd = stats_of(down), sq = stats_of(pp),
@@ -218,12 +239,12 @@ int main(int argc, char** argv) {
       char row[512];
       std::snprintf(row, sizeof row,
                     "| %-31s | %s | %7.3f | %7.3f | %7.3f (%7.3f) | %7.3f | %7.3f | %8.3f (%8.3f) | %6lld | %6lld | "
-                    "%8lld | %4lld | %lld | %lld (%lld) | %lld (%lld) |",
+                    "%8lld | %4lld | %lld | %lld (%lld) | %lld (%lld) | %lld |",
                     m.name, precision_name(m.precision), su.median, sp.median, sn.median, sn.min, sd.median, sq.median,
                     sw.median, sw.p90, (long long)median_of(pillars), (long long)median_of(sites),
                     (long long)median_of(cands), (long long)median_of(dets), (long long)steady_allocations,
                     (long long)captures, (long long)gpu.graph_captures(), (long long)regrows,
-                    (long long)gpu.capacity_regrows());
+                    (long long)gpu.capacity_regrows(), (long long)gpu.graph_nodes());
       rows.push_back(row);
       std::fprintf(stderr, "%s\n", row);
       nlohmann::json r;
@@ -233,6 +254,7 @@ int main(int argc, char** argv) {
       r["graph_captures_timed"] = captures;
       r["capacity_regrows"] = gpu.capacity_regrows();
       r["capacity_regrows_timed"] = regrows;
+      r["graph_nodes"] = gpu.graph_nodes();
       r["speculative_capacities"] = m.speculative;
       r["site_capacities"] = gpu.site_capacities();
       r["pillarizer"] = m.pillarizer == PillarizerMode::in_graph ? "in_graph" : "thrust";
@@ -255,8 +277,8 @@ int main(int argc, char** argv) {
     }
     report["device"] = device;
     if (las.empty())
-      std::printf("bench_detector_cuda: %s, %s, %d frames of %d points (8 scenes in turn), score threshold %g\n",
-                  device.c_str(), file.name().c_str(), frames, points, post.post.score_threshold);
+      std::printf("bench_detector_cuda: %s, %s, %d frames of %d points (%zu scenes in turn), score threshold %g\n",
+                  device.c_str(), file.name().c_str(), frames, points, scenes.size(), post.post.score_threshold);
     else
       std::printf("bench_detector_cuda: %s, %s, %d frames of %s (its %zu frames with points in turn), score "
                   "threshold %g\n",
@@ -266,10 +288,10 @@ int main(int argc, char** argv) {
     std::printf("\n");
     std::printf("median ms per frame (network: median (min)); GPU stages by CUDA events, post and frame by wall "
                 "clock; frame = detect() + post-processing; pillars .. dets: medians over the timed frames; "
-                "allocs, captures, regrows: during the timed frames (in all)\n");
+                "allocs, captures, regrows: during the timed frames (in all); graph nodes: of the graph captured last\n");
     std::printf("| mode | prec | upload | pillarize | network | download | post (CPU) | frame (p90) | pillars | "
-                "head sites | candidates | dets | allocs | captures | regrows |\n"
-                "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
+                "head sites | candidates | dets | allocs | captures | regrows | graph nodes |\n"
+                "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
     for (const auto& r : rows) std::printf("%s\n", r.c_str());
     if (!json_out.empty()) std::ofstream(json_out) << report.dump(2) << "\n";
   } catch (const std::exception& e) {

@@ -267,6 +267,7 @@ class NetworkGpuBase {
   virtual void download_pillars(Pillars& out) = 0;
   virtual std::vector<int64_t> site_capacities() const = 0;
   int64_t graph_captures = 0, capacity_regrows = 0, last_head_sites = 0, last_candidates = 0;
+  int64_t graph_nodes = 0;  // nodes of the graph captured last (kernels, copies, memsets, events)
 };
 
 template <class T>
@@ -764,6 +765,8 @@ class NetworkGpu final : public NetworkGpuBase {
         throw;
       }
       SCATTERCONV_CUDA_CHECK(cudaStreamEndCapture(s, &graph));
+      size_t nodes = 0;
+      if (cudaGraphGetNodes(graph, nullptr, &nodes) == cudaSuccess) graph_nodes = int64_t(nodes);
       const cudaError_t e = cudaGraphInstantiateWithFlags(&exec, graph, 0);
       cudaGraphDestroy(graph);
       SCATTERCONV_CUDA_CHECK(e);
@@ -1222,6 +1225,7 @@ const CudaNetworkOptions& CudaNetwork::options() const { return impl_->options; 
 std::string CudaNetwork::device_name() const { return impl_->device; }
 int64_t CudaNetwork::graph_captures() const { return impl_->net->graph_captures; }
 int64_t CudaNetwork::capacity_regrows() const { return impl_->net->capacity_regrows; }
+int64_t CudaNetwork::graph_nodes() const { return impl_->net->graph_nodes; }
 std::vector<int64_t> CudaNetwork::site_capacities() const { return impl_->net->site_capacities(); }
 int64_t CudaNetwork::last_head_sites() const { return impl_->net->last_head_sites; }
 int64_t CudaNetwork::last_candidates() const { return impl_->net->last_candidates; }

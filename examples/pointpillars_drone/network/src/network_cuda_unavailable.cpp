@@ -33,6 +33,7 @@ void CudaNetwork::download_pillars(Pillars&) {}
 const CudaNetworkOptions& CudaNetwork::options() const { return impl_->options; }
 std::string CudaNetwork::device_name() const { return {}; }
 int64_t CudaNetwork::graph_captures() const { return 0; }
+int64_t CudaNetwork::graph_nodes() const { return 0; }
 int64_t CudaNetwork::capacity_regrows() const { return 0; }
 std::vector<int64_t> CudaNetwork::site_capacities() const { return {}; }
 int64_t CudaNetwork::last_head_sites() const { return 0; }

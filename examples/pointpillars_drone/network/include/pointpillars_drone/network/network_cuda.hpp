@@ -112,6 +112,10 @@ class CudaNetwork {
   const CudaNetworkOptions& options() const;
   std::string device_name() const;  // e.g. "NVIDIA H100 80GB HBM3 (sm_90)"
   int64_t graph_captures() const;   // how often a graph was captured (all causes)
+  // Nodes of the graph captured last (kernels, copies, memsets, event records); 0 before the
+  // first capture and in eager mode. Each node costs a launch gap on replay: what the graph's
+  // time is made of when the kernels are short.
+  int64_t graph_nodes() const;
   // Frames run a second time because a speculative site capacity overflowed (each grew the
   // capacities and recaptured the graph first). 0 in eager mode.
   int64_t capacity_regrows() const;

@@ -1,0 +1,87 @@
+#!/usr/bin/env bash
+# On the device machine (the `run` tool), from the repository root, carrying .devdeps and
+# build-evaluator/eval_data.tgz (docs/status.md): where the detector's GPU frame time goes.
+#
+#   bash scripts/device/profile_detector.sh [WEIGHTS]
+#
+# 1. builds the benchmarks (run_all.sh build) and runs bench_conv_cuda's backbone cases
+#    (bench.log: the whole backbone + head, bounds vs capped, sparse vs cuDNN);
+# 2. bench_detector_cuda on the 100 ms frames of a simulated test LAS file, sparse graph and
+#    eager in both precisions, with the graph's node count (detector.log);
+# 3. Nsight Compute (ncu, --clock-control none: the clocks stay as they are) times every kernel
+#    of the sparse network (graph fp16 and fp32, node by node; eager fp16) in the 10 timed frames (the NVTX range "timed": not the
+#    warm-up, not the constructor's sizing pass; the file's first 10 frames), per precision;
+#    kernels.md sums them per kernel name per frame, to set against the eager and graph
+#    network times of step 2 (what is left is launch and dependency gaps).
+# $OUT (8 files): build.log, bench.log, detector.log, ncu_graph_fp16.csv, ncu_eager_fp16.csv,
+# ncu_graph_fp32.csv, kernels.md, env.txt.
+set -uo pipefail
+weights=${1:-models/ppdrone_drone.safetensors}
+OUT=${OUT:-/tmp/out}
+mkdir -p "$OUT"
+[ -f build-evaluator/eval_data.tgz ] || { echo "profile_detector.sh: carry build-evaluator/eval_data.tgz" >&2; exit 1; }
+OUT=/tmp/ra bash scripts/device/run_all.sh build > /tmp/ra_build.txt 2>&1
+tail -3 /tmp/ra_build.txt
+cp /tmp/ra/env.txt /tmp/ra/build.log "$OUT/" 2>/dev/null
+build=/tmp/cudabuild
+[ -x $build/bench_cuda/bench_conv_cuda ] || { echo "profile_detector.sh: build failed"; tail -30 /tmp/ra/build.log; exit 1; }
+export LD_LIBRARY_PATH=$(pwd)/.devdeps/lib/x86_64-linux-gnu:${LD_LIBRARY_PATH:-}
+$build/bench_cuda/bench_conv_cuda --benchmark_filter=backbone > "$OUT/bench.log" 2>&1
+echo "bench_conv_cuda rc=$?"
+grep -E "^device|^measured|sparse backbone" "$OUT/bench.log" | head -20
+sed -n '/^| case/,$p' "$OUT/bench.log" | grep -i -E "case|---|backbone" | head -40
+mkdir -p /tmp/ed && tar xzf build-evaluator/eval_data.tgz -C /tmp/ed
+las=$(ls /tmp/ed/*/test/test_field_enter_late.las | head -1)
+bench=$build/pointpillars_drone/detector/bench_detector_cuda
+modes=(--mode "sparse graph/fp16" --mode "sparse eager/fp16" --mode "sparse graph/fp32" --mode "sparse eager/fp32")
+"$bench" --weights "$weights" --las "$las" "${modes[@]}" > "$OUT/detector.log" 2>&1
+echo "bench_detector_cuda rc=$?"
+grep -E "^bench_detector_cuda:|^\|" "$OUT/detector.log"
+ncu_bin=$(command -v ncu || ls /opt/nvidia/nsight-compute/*/ncu /usr/local/cuda/bin/ncu 2>/dev/null | head -1)
+[ -n "$ncu_bin" ] || { echo "profile_detector.sh: no ncu on this machine"; exit 1; }
+# Graph modes with --graph-profiling node: each kernel node of the replayed graph is timed, at
+# the grid sizes the capped capacities give it (what the frame really runs).
+for run in "graph_fp16:sparse graph/fp16" "eager_fp16:sparse eager/fp16" "graph_fp32:sparse graph/fp32"; do
+  tag=${run%%:*}; mode=${run#*:}
+  gp=(); case $tag in graph_*) gp=(--graph-profiling node) ;; esac
+  "$ncu_bin" --clock-control none "${gp[@]}" --nvtx --nvtx-include "timed/" \
+    --metrics gpu__time_duration.sum --csv --print-units base --log-file "$OUT/ncu_$tag.csv" \
+    "$bench" --weights "$weights" --las "$las" --scenes 10 --frames 10 --mode "$mode" > /tmp/ncu_$tag.txt 2>&1
+  echo "ncu $tag rc=$? ($(grep -c gpu__time_duration "$OUT/ncu_$tag.csv") kernels)"
+  tail -3 /tmp/ncu_$tag.txt
+  if [ "$(grep -c gpu__time_duration "$OUT/ncu_$tag.csv")" = 0 ]; then  # the NVTX filter found nothing
+    "$ncu_bin" --clock-control none "${gp[@]}" --metrics gpu__time_duration.sum --csv \
+      --print-units base --log-file "$OUT/ncu_$tag.csv" "$bench" --weights "$weights" --las "$las" --scenes 10 \
+      --frames 10 --mode "$mode" > /tmp/ncu_$tag.txt 2>&1
+    echo "ncu $tag without the NVTX filter rc=$? ($(grep -c gpu__time_duration "$OUT/ncu_$tag.csv") kernels)"
+    touch /tmp/unfiltered_$tag
+  fi
+done
+python3 - "$OUT" <<'EOF' | tee "$OUT/kernels.md"
+import csv, io, re, sys, collections
+out = sys.argv[1]
+frames = 10  # the timed frames (NVTX range), every kernel of each
+import os
+for p in ("graph_fp16", "eager_fp16", "graph_fp32"):
+    # Without the NVTX filter: the 10 warm-up frames and the constructor's sizing pass too.
+    frames = 20 if os.path.exists(f"/tmp/unfiltered_{p}") else 10
+    if frames == 20: print(f"({p}: NVTX filter found nothing; all kernels of 20 frames + the sizing pass)")
+    text = open(f"{out}/ncu_{p}.csv").read()
+    start = text.find('"ID"')
+    if start < 0:
+        print(f"## {p}: no ncu rows\n"); continue
+    rows = [r for r in csv.DictReader(io.StringIO(text[start:])) if r["Metric Name"] == "gpu__time_duration.sum"]
+    total = collections.Counter(); count = collections.Counter(); grids = {}
+    for r in rows:
+        name = re.sub(r"\(.*", "", r["Kernel Name"]).strip()[:90]
+        total[name] += float(r["Metric Value"].replace(",", "")); count[name] += 1
+        grids.setdefault(name, r["Grid Size"] + " x " + r["Block Size"])
+    all_ns = sum(total.values())
+    print(f"## {p}: {len(rows)} kernels in {frames} frames = {len(rows)/frames:.1f} per frame, "
+          f"{all_ns/frames/1000:.1f} us of kernel time per frame\n")
+    print("| kernel | per frame | us per frame | us each | share | a grid x block |\n|---|---:|---:|---:|---:|---|")
+    for name, ns in total.most_common(40):
+        print(f"| `{name}` | {count[name]/frames:.1f} | {ns/frames/1000:.2f} | {ns/count[name]/1000:.2f} | "
+              f"{100*ns/all_ns:.1f}% | {grids[name]} |")
+    print()
+EOF
