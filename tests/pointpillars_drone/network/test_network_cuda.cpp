@@ -572,6 +572,10 @@ TEST_CASE("the candidate view: every anchor that can pass the threshold, with th
                 const double b = f.cpu.box[size_t((r * A + an) * 7 + k)];
                 CHECK(std::abs(from_points.box[(j * A + an) * 7 + size_t(k)] - b) <= tol * std::max(1.0, std::abs(b)));
               }
+              for (int k = 0; k < 2; ++k) {
+                const double d = f.cpu.dir[size_t((r * A + an) * 2 + k)];
+                CHECK(std::abs(from_points.dir[(j * A + an) * 2 + size_t(k)] - d) <= tol * std::max(1.0, std::abs(d)));
+              }
             }
           }
           j += here;
@@ -582,6 +586,70 @@ TEST_CASE("the candidate view: every anchor that can pass the threshold, with th
         if (f.name == "busy") CHECK(must > 0);  // the random models do score above 0.3
       }
     }
+  }
+}
+
+TEST_CASE("the split head (candidates' box and dir alone) gives the whole head's values; switching recaptures",
+          "[cuda][candidates]") {
+  // run_candidates and detect compute the head's cls columns for every site and the box and
+  // dir outputs of the candidates alone (candidate_box_dir_kernel); run with full outputs
+  // computes the whole 1x1 conv. Both are GPU fp32 accumulations of the same stored inputs and
+  // weights, in another order: they agree far inside the CPU tolerances.
+  const double kSplit = 1e-4;
+  for (const Model* m : {&tiny_model(), &medium_model()}) {
+    const double thr = m->post.post.score_threshold, lt = std::log(thr / (1 - thr));
+    const int A = m->layers().cls_channels;
+    for (Precision p : {Precision::fp32, Precision::fp16})
+      for (bool graph : {true, false}) {
+        CudaNetworkOptions o;
+        o.precision = p;
+        o.graph = graph;
+        CudaNetwork gpu(m->layers(), m->config().pillars, o);
+        size_t compared = 0;
+        for (const TestFrame& f : frames_of(*m)) {
+          INFO(frame_info(*m, f) << " " << precision_name(p) << (graph ? " graph" : " eager"));
+          HeadOutput split = poisoned(), full = poisoned(), again = poisoned();
+          gpu.run_candidates(f.pillars, thr, split);
+          const int64_t c0 = gpu.graph_captures();
+          gpu.run(f.pillars, full);
+          const int64_t c1 = gpu.graph_captures();
+          gpu.run_candidates(f.pillars, thr, again);
+          if (graph && f.pillars.num_pillars() > 0) {  // each switch of head drops the graph
+            CHECK(c1 > c0);
+            CHECK(gpu.graph_captures() > c1);
+          }
+          CHECK(again.sites == split.sites);  // the same head, the same kernels: the same bits
+          CHECK(again.cls == split.cls);
+          CHECK(again.box == split.box);
+          CHECK(again.dir == split.dir);
+          // Every candidate against the full outputs at its site (both in raster order).
+          size_t r = 0, bad = 0, membership = 0;
+          for (size_t j = 0; j < split.sites.size() / 2; ++j) {
+            while (r < full.sites.size() / 2 &&
+                   (full.sites[2 * r] != split.sites[2 * j] || full.sites[2 * r + 1] != split.sites[2 * j + 1]))
+              ++r;
+            REQUIRE(r < full.sites.size() / 2);  // a candidate site is a head site
+            for (int an = 0; an < A; ++an) {
+              const size_t e = j * size_t(A) + size_t(an), ef = r * size_t(A) + size_t(an);
+              const double want = full.cls[ef];
+              const bool near = std::abs(want - lt) <= 1e-5 * (1 + std::abs(lt));
+              if (split.cls[e] == -INFINITY) {
+                membership += want >= lt && !near;
+                continue;
+              }
+              ++compared;
+              const auto close = [&](double g, double w) { return std::abs(g - w) <= kSplit * (1 + std::abs(w)); };
+              bad += !close(split.cls[e], want);
+              for (int k = 0; k < 7; ++k) bad += !close(split.box[e * 7 + size_t(k)], full.box[ef * 7 + size_t(k)]);
+              for (int k = 0; k < 2; ++k) bad += !close(split.dir[e * 2 + size_t(k)], full.dir[ef * 2 + size_t(k)]);
+            }
+          }
+          CHECK(bad == 0);
+          CHECK(membership == 0);
+        }
+        INFO(m->name << " " << precision_name(p) << (graph ? " graph" : " eager"));
+        CHECK(compared > 0);  // the random models do score above the threshold
+      }
   }
 }
 

@@ -37,9 +37,9 @@ constexpr int kThreads = 256;
 unsigned blocks_for(int64_t n) { return unsigned((n + kThreads - 1) / kThreads); }
 
 // One (site, anchor) candidate, as downloaded: its head site, anchor, cls logit, 7 box
-// residuals, direction logits.
+// residuals, direction logits; row: its row of the head's input (for the split head).
 struct CandidateRecord {
-  int32_t y, x, anchor;
+  int32_t y, x, anchor, row;
   float cls;
   float box[7];
   float dir[2];
@@ -105,7 +105,8 @@ __global__ void candidate_flags_kernel(const float* __restrict__ head, int ld, c
 __global__ void candidate_compact_kernel(const float* __restrict__ head, int ld, const float* __restrict__ bias,
                                          const int32_t* __restrict__ coords, int width, int64_t elems, int anchors,
                                          const int32_t* __restrict__ flags, const int32_t* __restrict__ pos,
-                                         CandidateRecord* __restrict__ out, int32_t* __restrict__ total) {
+                                         bool with_box_dir, CandidateRecord* __restrict__ out,
+                                         int32_t* __restrict__ total) {
   const int64_t e = int64_t(blockIdx.x) * blockDim.x + threadIdx.x;
   if (e >= elems) return;
   const int32_t f = flags[e], at = pos[e];
@@ -123,11 +124,55 @@ __global__ void candidate_compact_kernel(const float* __restrict__ head, int ld,
     r.x = int32_t(row % width);
   }
   r.anchor = a;
+  r.row = int32_t(row);
   r.cls = h[a] + bias[a];
   const int box0 = anchors + 7 * a, dir0 = anchors + 7 * anchors + 2 * a;
-  for (int k = 0; k < 7; ++k) r.box[k] = h[box0 + k] + bias[box0 + k];
-  for (int d = 0; d < 2; ++d) r.dir[d] = h[dir0 + d] + bias[dir0 + d];
+  if (with_box_dir) {
+    for (int k = 0; k < 7; ++k) r.box[k] = h[box0 + k] + bias[box0 + k];
+    for (int d = 0; d < 2; ++d) r.dir[d] = h[dir0 + d] + bias[dir0 + d];
+  } else {  // candidate_box_dir_kernel fills them
+    for (int k = 0; k < 7; ++k) r.box[k] = 0.f;
+    for (int d = 0; d < 2; ++d) r.dir[d] = 0.f;
+  }
   out[at] = r;
+}
+
+// The split head's second half: the 7 box and 2 direction outputs of each candidate alone,
+// one warp per candidate (a dot product of its input row with 9 weight rows), fp32
+// accumulation of the stored T inputs as the GEMM does. With a trained model the candidates are
+// a handful per frame, so this replaces 9/10 of the head's GEMM (docs/network.md, "The head").
+// w: per anchor its 9 output rows of K weights ([A][9][K], stored as T like the GEMM's); bias:
+// the whole head's.
+template <class T>
+__global__ void candidate_box_dir_kernel(const T* __restrict__ x, int k, const T* __restrict__ w,
+                                         const float* __restrict__ bias, int anchors,
+                                         const int32_t* __restrict__ total, int64_t capacity,
+                                         CandidateRecord* __restrict__ recs) {
+  const int lane = threadIdx.x & 31;
+  const int64_t warp = (int64_t(blockIdx.x) * blockDim.x + threadIdx.x) >> 5;
+  const int64_t warps = (int64_t(gridDim.x) * blockDim.x) >> 5;
+  const int64_t n = min(int64_t(*total), capacity);
+  for (int64_t c = warp; c < n; c += warps) {
+    const int a = recs[c].anchor;
+    const T* xr = x + int64_t(recs[c].row) * k;
+    const T* wa = w + int64_t(a) * 9 * k;
+    float acc[9];
+#pragma unroll
+    for (int j = 0; j < 9; ++j) acc[j] = 0.f;
+    for (int i = lane; i < k; i += 32) {
+      const float xv = scu::detail::Num<T>::to_float(xr[i]);
+#pragma unroll
+      for (int j = 0; j < 9; ++j) acc[j] = fmaf(xv, scu::detail::Num<T>::to_float(wa[int64_t(j) * k + i]), acc[j]);
+    }
+#pragma unroll
+    for (int j = 0; j < 9; ++j)
+      for (int o = 16; o > 0; o >>= 1) acc[j] += __shfl_xor_sync(0xffffffffu, acc[j], o);
+    if (lane == 0) {
+      const int box0 = anchors + 7 * a, dir0 = anchors + 7 * anchors + 2 * a;
+      for (int j = 0; j < 7; ++j) recs[c].box[j] = acc[j] + bias[box0 + j];
+      for (int d = 0; d < 2; ++d) recs[c].dir[d] = acc[7 + d] + bias[dir0 + d];
+    }
+  }
 }
 
 // ---- dense baseline -----------------------------------------------------------------------
@@ -313,6 +358,7 @@ class NetworkGpu final : public NetworkGpuBase {
     check_host_pillars("CudaNetwork::run", pillars);
     have_pillars_ = false;  // the staged pillars are the caller's now
     check_counts("CudaNetwork::run", p, pillars.features.size() / kPointFeatures);
+    use_head(full != nullptr);
     record(0);
     cudaStream_t s = stream_;
     if (p > 0) {
@@ -347,6 +393,7 @@ class NetworkGpu final : public NetworkGpuBase {
     if (n > 0 && !points) throw std::invalid_argument("CudaNetwork::detect: points is null");
     cudaStream_t s = stream_;
     const bool in_graph = opt_.pillarizer == PillarizerMode::in_graph;
+    use_head(false);
     if (in_graph) reserve_points(n);  // grows (and drops the points graph) only past the capacity
     host_points_.reserve(size_t(std::max<int64_t>(n, 1)));
     dev_points_.reserve(size_t(std::max<int64_t>(n, 1)));
@@ -443,6 +490,7 @@ class NetworkGpu final : public NetworkGpuBase {
   // Head output row stride: the channels padded to a multiple of 8 (16-byte half rows), which
   // cuBLAS' tensor-core kernels want; the padding columns have zero weights and are never read.
   int head_ld() const { return (L_.head.out_channels + 7) / 8 * 8; }
+  int cls_ld() const { return (anchors() + 7) / 8 * 8; }  // the split head's cls GEMM, padded alike
 
   void release() noexcept {
     if (graph_exec_) cudaGraphExecDestroy(graph_exec_);
@@ -519,6 +567,18 @@ class NetworkGpu final : public NetworkGpuBase {
                   hw.data() + size_t(i) * head_ld());
     upload(hw, head_w_);                 // the 1x1 conv's HWIO: K x (A + 7A + 2A), padded
     upload_f32(L_.head.bias, head_b_);  // added in float when the outputs are read
+    // The split head (candidates only): the cls columns as a K x cls_ld GEMM operand, and the
+    // box and dir columns regrouped per anchor ([A][9][K]) for candidate_box_dir_kernel.
+    const int K = L_.head.in_channels, O = L_.head.out_channels, A = anchors();
+    std::vector<float> cw(size_t(K) * cls_ld(), 0.0f), bd(size_t(A) * 9 * K);
+    for (int i = 0; i < K; ++i) std::copy_n(L_.head.weight.data() + size_t(i) * O, A, cw.data() + size_t(i) * cls_ld());
+    for (int an = 0; an < A; ++an)
+      for (int j = 0; j < 9; ++j) {
+        const int col = j < 7 ? A + 7 * an + j : A + 7 * A + 2 * an + (j - 7);
+        for (int i = 0; i < K; ++i) bd[(size_t(an) * 9 + j) * K + i] = L_.head.weight[size_t(i) * O + col];
+      }
+    upload(cw, cls_w_);
+    upload(bd, box_dir_w_);
   }
 
   int64_t max_points() const { return int64_t(pcfg_.max_pillars) * pcfg_.max_points_per_pillar; }
@@ -667,6 +727,14 @@ class NetworkGpu final : public NetworkGpuBase {
       drop_graphs();
     }
     return false;
+  }
+
+  // The head a frame needs: the whole 1x1 conv for full outputs, else the split head. A change
+  // drops the graphs (captured again with it at the next frame).
+  void use_head(bool full) {
+    if (full == full_head_) return;
+    full_head_ = full;
+    drop_graphs();
   }
 
   void drop_graphs() {
@@ -977,14 +1045,16 @@ class NetworkGpu final : public NetworkGpuBase {
       head_count = cat_.count.data();
       head_coords = cat_.coords.data();
     }
-    // Head: one GEMM over the rows (the concat's sites are the head's), fp32 out.
-    const int ld = head_ld(), k = L_.head.in_channels;
+    // Head: one GEMM over the rows (the concat's sites are the head's), fp32 out: the whole 1x1
+    // conv (full_head_), or only its cls columns, the candidates' box and dir coming after.
+    const int ld = full_head_ ? head_ld() : cls_ld(), k = L_.head.in_channels;
     head_out_.reserve(size_t(std::max<int64_t>(head_rows, 1) * ld));
     if (head_rows > 0) {
       if (head_rows > INT32_MAX) throw std::invalid_argument("CudaNetwork: head rows exceed int");
       const float alpha = 1.f, beta = 0.f;
       SCATTERCONV_CUBLAS_CHECK(cublasGemmEx(ctx.cublas(), CUBLAS_OP_N, CUBLAS_OP_N, ld, int(head_rows), k, &alpha,
-                                            head_w_.data(), scu::detail::Num<T>::cuda_type, ld, head_in,
+                                            full_head_ ? head_w_.data() : cls_w_.data(),
+                                            scu::detail::Num<T>::cuda_type, ld, head_in,
                                             scu::detail::Num<T>::cuda_type, k, &beta, head_out_.data(), CUDA_R_32F,
                                             ld, CUBLAS_COMPUTE_32F, CUBLAS_GEMM_DEFAULT));
     }
@@ -1008,8 +1078,17 @@ class NetworkGpu final : public NetworkGpuBase {
                                                            cand_pos_.data(), int(elems), s));
       candidate_compact_kernel<<<blocks_for(elems), kThreads, 0, s>>>(
           head_out_.data(), ld, head_b_.data(), head_coords, L_.head_width, elems, a, cand_flags_.data(),
-          cand_pos_.data(), cand_records_.data(), frame_counts_.data() + kCandidates);
+          cand_pos_.data(), full_head_, cand_records_.data(), frame_counts_.data() + kCandidates);
       SCATTERCONV_CUDA_CHECK_LAUNCH("candidate_compact_kernel");
+      if (!full_head_) {
+        // A warp per candidate over a small fixed grid: the count is on the device, and with a
+        // trained model it is a handful (a random one makes it large: the grid strides).
+        const unsigned grid = unsigned(std::min<int64_t>(64, (elems + kThreads / 32 - 1) / (kThreads / 32)));
+        candidate_box_dir_kernel<T><<<grid, kThreads, 0, s>>>(head_in, k, box_dir_w_.data(), head_b_.data(), a,
+                                                              frame_counts_.data() + kCandidates, elems,
+                                                              cand_records_.data());
+        SCATTERCONV_CUDA_CHECK_LAUNCH("candidate_box_dir_kernel");
+      }
     } else {
       SCATTERCONV_CUDA_CHECK(cudaMemsetAsync(frame_counts_.data() + kCandidates, 0, sizeof(int32_t), s));
     }
@@ -1123,7 +1202,10 @@ class NetworkGpu final : public NetworkGpuBase {
   scu::DeviceBuffer<float> pfn_w_, pfn_b_, head_b_;
   std::vector<std::vector<Layer>> blocks_;
   std::vector<Layer> ups_w_;
-  scu::DeviceBuffer<T> head_w_;
+  scu::DeviceBuffer<T> head_w_, cls_w_, box_dir_w_;
+  // The head the graphs are (or will be) captured with: the whole 1x1 conv (run() with full
+  // outputs) or the split head (cls GEMM, candidates, their box and dir alone).
+  bool full_head_ = true;
   // staged input (fixed addresses)
   scu::DeviceBuffer<int32_t> pil_coords_, pil_offsets_;
   scu::DeviceBuffer<float> pt_features_;
