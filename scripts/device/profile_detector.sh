@@ -4,17 +4,20 @@
 #
 #   bash scripts/device/profile_detector.sh [WEIGHTS]
 #
-# 1. builds the benchmarks (run_all.sh build) and runs bench_conv_cuda's backbone cases
-#    (bench.log: the whole backbone + head, bounds vs capped, sparse vs cuDNN);
-# 2. bench_detector_cuda on the 100 ms frames of a simulated test LAS file, sparse graph and
-#    eager in both precisions, with the graph's node count (detector.log);
+# 0. builds the benchmarks (run_all.sh build) and test_network_cuda, and runs the latter
+#    ("[cuda]", network.log);
+# 1. bench_conv_cuda's backbone cases (bench.log: the whole backbone + head, bounds vs capped,
+#    sparse vs cuDNN);
+# 2. bench_detector_cuda on the 100 ms frames of a simulated test LAS file: sparse graph (split
+#    and whole head), eager and dense graph in both precisions, with the graph's node count
+#    (detector.log, after the GPU's name, driver and clocks);
 # 3. Nsight Compute (ncu, --clock-control none: the clocks stay as they are) times every kernel
 #    of the sparse network (graph fp16 and fp32, node by node; eager fp16) in the 10 timed frames (the NVTX range "timed": not the
 #    warm-up, not the constructor's sizing pass; the file's first 10 frames), per precision;
 #    kernels.md sums them per kernel name per frame, to set against the eager and graph
 #    network times of step 2 (what is left is launch and dependency gaps).
-# $OUT (8 files): build.log, bench.log, detector.log, ncu_graph_fp16.csv, ncu_eager_fp16.csv,
-# ncu_graph_fp32.csv, kernels.md, env.txt.
+# $OUT (8 files): build.log, network.log, bench.log, detector.log, ncu_graph_fp16.csv,
+# ncu_eager_fp16.csv, ncu_graph_fp32.csv, kernels.md.
 set -uo pipefail
 weights=${1:-models/ppdrone_drone.safetensors}
 OUT=${OUT:-/tmp/out}
@@ -22,10 +25,15 @@ mkdir -p "$OUT"
 [ -f build-evaluator/eval_data.tgz ] || { echo "profile_detector.sh: carry build-evaluator/eval_data.tgz" >&2; exit 1; }
 OUT=/tmp/ra bash scripts/device/run_all.sh build > /tmp/ra_build.txt 2>&1
 tail -3 /tmp/ra_build.txt
-cp /tmp/ra/env.txt /tmp/ra/build.log "$OUT/" 2>/dev/null
 build=/tmp/cudabuild
+ninja -C $build -j16 test_network_cuda >> /tmp/ra/build.log 2>&1 || echo "profile_detector.sh: test_network_cuda did not build"
+cp /tmp/ra/build.log "$OUT/" 2>/dev/null
 [ -x $build/bench_cuda/bench_conv_cuda ] || { echo "profile_detector.sh: build failed"; tail -30 /tmp/ra/build.log; exit 1; }
 export LD_LIBRARY_PATH=$(pwd)/.devdeps/lib/x86_64-linux-gnu:${LD_LIBRARY_PATH:-}
+# The CUDA network's tests first (they check what the timings below run).
+$build/test_network_cuda "[cuda]" > "$OUT/network.log" 2>&1
+echo "test_network_cuda rc=$?: $(grep -E 'All tests passed|test cases' "$OUT/network.log" | tail -1)"
+grep -E "FAILED|failed" "$OUT/network.log" | head -20
 $build/bench_cuda/bench_conv_cuda --benchmark_filter=backbone > "$OUT/bench.log" 2>&1
 echo "bench_conv_cuda rc=$?"
 grep -E "^device|^measured|sparse backbone" "$OUT/bench.log" | head -20
@@ -33,8 +41,9 @@ sed -n '/^| case/,$p' "$OUT/bench.log" | grep -i -E "case|---|backbone" | head -
 mkdir -p /tmp/ed && tar xzf build-evaluator/eval_data.tgz -C /tmp/ed
 las=$(ls /tmp/ed/*/test/test_field_enter_late.las | head -1)
 bench=$build/pointpillars_drone/detector/bench_detector_cuda
-modes=(--mode "sparse graph/fp16" --mode "sparse eager/fp16" --mode "sparse graph/fp32" --mode "sparse eager/fp32")
-"$bench" --weights "$weights" --las "$las" "${modes[@]}" > "$OUT/detector.log" 2>&1
+modes=(--mode "sparse graph/fp16" --mode "sparse graph, whole head/fp16" --mode "sparse eager/fp16" --mode "sparse graph/fp32"
+       --mode "sparse graph, whole head/fp32" --mode "sparse eager/fp32" --mode "dense graph/fp16" --mode "dense graph/fp32")
+{ cat /tmp/ra/env.txt; "$bench" --weights "$weights" --las "$las" "${modes[@]}"; } > "$OUT/detector.log" 2>&1
 echo "bench_detector_cuda rc=$?"
 grep -E "^bench_detector_cuda:|^\|" "$OUT/detector.log"
 ncu_bin=$(command -v ncu || ls /opt/nvidia/nsight-compute/*/ncu /usr/local/cuda/bin/ncu 2>/dev/null | head -1)

@@ -732,6 +732,7 @@ class NetworkGpu final : public NetworkGpuBase {
   // The head a frame needs: the whole 1x1 conv for full outputs, else the split head. A change
   // drops the graphs (captured again with it at the next frame).
   void use_head(bool full) {
+    full = full || !opt_.split_head;
     if (full == full_head_) return;
     full_head_ = full;
     drop_graphs();

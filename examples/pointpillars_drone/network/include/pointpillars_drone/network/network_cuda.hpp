@@ -67,6 +67,10 @@ struct CudaNetworkOptions {
   // of the worst-case bounds; a frame that overflows one is run again with grown capacities.
   // false: every capacity at its bound (no rerun ever; kernels and GEMMs over the bounds).
   bool speculative_capacities = true;
+  // run_candidates / detect: the split head (the cls GEMM over every head site, box and dir for
+  // the candidates alone; docs/network.md). false: the whole 1x1 conv as run() does (the
+  // reference the split is measured against; the same candidates within float rounding).
+  bool split_head = true;
   int device = 0;  // CUDA device ordinal
 };
 
