@@ -4,10 +4,11 @@
 #
 #   bash scripts/device/profile_detector.sh [WEIGHTS]
 #
-# 0. builds the benchmarks (run_all.sh build) and test_network_cuda, and runs the latter
-#    ("[cuda]", network.log);
+# 0. builds the benchmarks (run_all.sh build), test_cuda_ops and test_network_cuda, and runs
+#    them (the network's "[cuda]" cases; tests.log);
 # 1. bench_conv_cuda's backbone cases (bench.log: the whole backbone + head, bounds vs capped,
-#    sparse vs cuDNN);
+#    sparse vs cuDNN) and its fp16 single-layer rows of the tiled kernels (32 or 64 input
+#    channels per step), gather_gemm and automatic;
 # 2. bench_detector_cuda on the 100 ms frames of a simulated test LAS file: sparse graph (split
 #    and whole head), eager and dense graph in both precisions, with the graph's node count
 #    (detector.log, after the GPU's name, driver and clocks);
@@ -16,7 +17,7 @@
 #    warm-up, not the constructor's sizing pass; the file's first 10 frames), per precision;
 #    kernels.md sums them per kernel name per frame, to set against the eager and graph
 #    network times of step 2 (what is left is launch and dependency gaps).
-# $OUT (8 files): build.log, network.log, bench.log, detector.log, ncu_graph_fp16.csv,
+# $OUT (8 files): build.log, tests.log, bench.log, detector.log, ncu_graph_fp16.csv,
 # ncu_eager_fp16.csv, ncu_graph_fp32.csv, kernels.md.
 set -uo pipefail
 weights=${1:-models/ppdrone_drone.safetensors}
@@ -26,18 +27,22 @@ mkdir -p "$OUT"
 OUT=/tmp/ra bash scripts/device/run_all.sh build > /tmp/ra_build.txt 2>&1
 tail -3 /tmp/ra_build.txt
 build=/tmp/cudabuild
-ninja -C $build -j16 test_network_cuda >> /tmp/ra/build.log 2>&1 || echo "profile_detector.sh: test_network_cuda did not build"
+ninja -C $build -j16 test_network_cuda test_cuda_ops >> /tmp/ra/build.log 2>&1 || echo "profile_detector.sh: the tests did not build"
 cp /tmp/ra/build.log "$OUT/" 2>/dev/null
 [ -x $build/bench_cuda/bench_conv_cuda ] || { echo "profile_detector.sh: build failed"; tail -30 /tmp/ra/build.log; exit 1; }
 export LD_LIBRARY_PATH=$(pwd)/.devdeps/lib/x86_64-linux-gnu:${LD_LIBRARY_PATH:-}
-# The CUDA network's tests first (they check what the timings below run).
-$build/test_network_cuda "[cuda]" > "$OUT/network.log" 2>&1
-echo "test_network_cuda rc=$?: $(grep -E 'All tests passed|test cases' "$OUT/network.log" | tail -1)"
-grep -E "FAILED|failed" "$OUT/network.log" | head -20
-$build/bench_cuda/bench_conv_cuda --benchmark_filter=backbone > "$OUT/bench.log" 2>&1
+# The CUDA tests first (they check what the timings below run): operators, then the network.
+$build/tests_cuda/test_cuda_ops > /tmp/ops.log 2>&1
+echo "test_cuda_ops rc=$?: $(grep -E 'All tests passed|test cases' /tmp/ops.log | tail -1)"
+$build/test_network_cuda "[cuda]" > /tmp/net.log 2>&1
+echo "test_network_cuda rc=$?: $(grep -E 'All tests passed|test cases' /tmp/net.log | tail -1)"
+cat /tmp/ops.log /tmp/net.log > "$OUT/tests.log"
+grep -E "FAILED|failed" "$OUT/tests.log" | head -20
+$build/bench_cuda/bench_conv_cuda --benchmark_filter='backbone|fp16/tiled|fp16/gather_gemm|fp16/automatic' \
+  > "$OUT/bench.log" 2>&1
 echo "bench_conv_cuda rc=$?"
 grep -E "^device|^measured|sparse backbone" "$OUT/bench.log" | head -20
-sed -n '/^| case/,$p' "$OUT/bench.log" | grep -i -E "case|---|backbone" | head -40
+sed -n '/^| case/,$p' "$OUT/bench.log" | head -80
 mkdir -p /tmp/ed && tar xzf build-evaluator/eval_data.tgz -C /tmp/ed
 las=$(ls /tmp/ed/*/test/test_field_enter_late.las | head -1)
 bench=$build/pointpillars_drone/detector/bench_detector_cuda

@@ -240,15 +240,18 @@ void compare_op(scu::Context& ctx, Op op, SparseTensor<float> in, int cout, cons
   const auto ref = cpu_op(op, in, w, with_bias ? &bias : nullptr, cout, p, relu);
   const DeviceArray<T> dw(w), db(bias);
   auto din = scu::to_device(ctx, convert<T>(in));
-  for (int variant = 0; variant < 5; ++variant)
+  const bool half = std::is_same<T, __half>::value;
+  for (int variant = 0; variant < (half ? 7 : 5); ++variant)
     for (auto count : {scu::SiteCount::host, scu::SiteCount::device}) {
       // 0: gemm_scatter, 1: tiled (double-buffered), 2: tiled single-stage, 3: gather_gemm,
-      // 4: automatic
+      // 4: automatic; __half only: 5, 6: tiled double-buffered and single-stage with 64 input
+      // channels per step (automatic takes 64 only from 64 input channels on)
       const auto algo = variant == 0   ? scu::Algo::gemm_scatter
                         : variant == 3 ? scu::Algo::gather_gemm
                         : variant == 4 ? scu::Algo::automatic
                                        : scu::Algo::tiled;
-      ctx.tiled_pipeline = variant != 2;
+      ctx.tiled_pipeline = variant != 2 && variant != 6;
+      ctx.tiled_k_chunk = variant >= 5 ? 64 : 0;
       INFO(op_name(op) << " variant " << variant << " count " << int(count) << " cin " << in.channels
                        << " cout " << cout << " k " << p.kernel[0] << "x" << p.kernel[1] << " s "
                        << p.stride[0] << "," << p.stride[1] << " p " << p.padding[0] << ","
@@ -266,6 +269,7 @@ void compare_op(scu::Context& ctx, Op op, SparseTensor<float> in, int cout, cons
   ctx.algo = scu::Algo::automatic;
   ctx.site_count = scu::SiteCount::host;
   ctx.tiled_pipeline = true;
+  ctx.tiled_k_chunk = 0;
 }
 
 template <class T>

@@ -13,7 +13,10 @@
 #include <cuda_fp16.h>
 #include <mma.h>
 
+#include <algorithm>
 #include <cstdint>
+#include <stdexcept>
+#include <string>
 
 #include "scatterconv/cuda/context.cuh"
 #include "scatterconv/cuda/numeric.cuh"
@@ -217,11 +220,16 @@ __global__ void __launch_bounds__((BM / TM) * (BN / TN))
 }
 
 // ---- __half: WMMA 16x16x16, WM x WN warps of FM x FN fragments, fp32 accumulators ----------
-template <int WM, int WN, int FM, int FN>
+// BK input channels per step (32 or 64). A block walks (active tap, k-chunk) steps one after
+// the other, each a global load and a few MMAs: at the paper's sparsity the kernel is bound by
+// that chain's latency, not by the tensor cores, so 64 channels per step (half the steps, twice
+// the loads in flight) where there are 64 or more input channels.
+template <int WM, int WN, int FM, int FN, int BK>
 __global__ void __launch_bounds__(WM * WN * 32) tiled_conv_f16_kernel(TiledArgs<__half> a) {
 #if !defined(__CUDA_ARCH__) || __CUDA_ARCH__ >= 700
   using namespace nvcuda;
-  constexpr int BM = WM * FM * 16, BN = WN * FN * 16, BK = 32, NT = WM * WN * 32;
+  static_assert(BK == 32 || BK == 64, "BK is 32 or 64 input channels per step");
+  constexpr int BM = WM * FM * 16, BN = WN * FN * 16, NT = WM * WN * 32;
   constexpr int LDA = BK + 8, LDB = BN + 8, LDC = BN + 4;
   extern __shared__ int32_t s_dyn[];
   // Two stages of A (BM x BK) and B (BK x BN); the fp32 tile Cs of the epilogue reuses them.
@@ -439,7 +447,25 @@ inline void tiled_conv(Context& ctx, const TiledArgs<float>& a, int64_t out_rows
     launch_tiled(tiled_conv_f32_kernel<32, 32, 16, 4, 4>, grid, 64, smem, s, a);
 }
 
+template <int BK>
+void tiled_conv_f16(const TiledArgs<__half>& a, bool tall, int bn, dim3 grid, size_t smem, cudaStream_t s) {
+  if (tall) {
+    if (bn == 64) launch_tiled(tiled_conv_f16_kernel<2, 2, 2, 2, BK>, grid, 128, smem, s, a);
+    else if (bn == 32) launch_tiled(tiled_conv_f16_kernel<2, 2, 2, 1, BK>, grid, 128, smem, s, a);
+    else launch_tiled(tiled_conv_f16_kernel<2, 1, 2, 1, BK>, grid, 64, smem, s, a);
+  } else {
+    if (bn == 64) launch_tiled(tiled_conv_f16_kernel<2, 2, 1, 2, BK>, grid, 128, smem, s, a);
+    else if (bn == 32) launch_tiled(tiled_conv_f16_kernel<2, 2, 1, 1, BK>, grid, 128, smem, s, a);
+    else launch_tiled(tiled_conv_f16_kernel<2, 1, 1, 1, BK>, grid, 64, smem, s, a);
+  }
+}
+
+// ctx.tiled_k_chunk: input channels per step, 32 or 64; 0 picks 64 from 64 input channels on.
 inline void tiled_conv(Context& ctx, const TiledArgs<__half>& a, int64_t out_rows) {
+  const int k_chunk = ctx.tiled_k_chunk;
+  if (k_chunk != 0 && k_chunk != 32 && k_chunk != 64)
+    throw std::invalid_argument("cuda::Context::tiled_k_chunk must be 0, 32 or 64 (got " +
+                                std::to_string(k_chunk) + ")");
   if (out_rows == 0) return;
   const int taps = a.inv.taps();
   const int bn = a.cout <= 16 ? 16 : a.cout <= 32 ? 32 : 64;
@@ -448,16 +474,14 @@ inline void tiled_conv(Context& ctx, const TiledArgs<__half>& a, int64_t out_row
   const int bm = tall ? 64 : 32;
   const dim3 grid(unsigned((out_rows + bm - 1) / bm), unsigned((a.cout + bn - 1) / bn));
   const size_t smem = prologue_smem(taps, bm);
-  cudaStream_t s = ctx.stream();
-  if (tall) {
-    if (bn == 64) launch_tiled(tiled_conv_f16_kernel<2, 2, 2, 2>, grid, 128, smem, s, a);
-    else if (bn == 32) launch_tiled(tiled_conv_f16_kernel<2, 2, 2, 1>, grid, 128, smem, s, a);
-    else launch_tiled(tiled_conv_f16_kernel<2, 1, 2, 1>, grid, 64, smem, s, a);
-  } else {
-    if (bn == 64) launch_tiled(tiled_conv_f16_kernel<2, 2, 1, 2>, grid, 128, smem, s, a);
-    else if (bn == 32) launch_tiled(tiled_conv_f16_kernel<2, 2, 1, 1>, grid, 128, smem, s, a);
-    else launch_tiled(tiled_conv_f16_kernel<2, 1, 1, 1>, grid, 64, smem, s, a);
-  }
+  // 64 channels per step only where the kernel's static stages plus the prologue fit 48 KiB
+  // (taps <= 47 at the largest tile): else 32, also when 64 was asked for (a speed choice only).
+  const size_t stage64 = size_t(bm) * (64 + 8) + size_t(64) * (bn + 8);
+  const size_t static64 = std::max(2 * stage64 * sizeof(__half), size_t(bm) * (bn + 4) * sizeof(float));
+  const bool fits64 = static64 + smem <= 48 * 1024;
+  const int bk = fits64 && (k_chunk == 64 || (k_chunk == 0 && a.cin >= 64)) ? 64 : 32;
+  if (bk == 64) tiled_conv_f16<64>(a, tall, bn, grid, smem, ctx.stream());
+  else tiled_conv_f16<32>(a, tall, bn, grid, smem, ctx.stream());
 }
 
 }  // namespace scatterconv::cuda::detail
