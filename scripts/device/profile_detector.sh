@@ -46,7 +46,8 @@ sed -n '/^| case/,$p' "$OUT/bench.log" | head -80
 mkdir -p /tmp/ed && tar xzf build-evaluator/eval_data.tgz -C /tmp/ed
 las=$(ls /tmp/ed/*/test/test_field_enter_late.las | head -1)
 bench=$build/pointpillars_drone/detector/bench_detector_cuda
-modes=(--mode "sparse graph/fp16" --mode "sparse graph, whole head/fp16" --mode "sparse eager/fp16" --mode "sparse graph/fp32"
+modes=(--mode "sparse graph/fp16" --mode "sparse graph, whole head/fp16" --mode "sparse graph, overlapped upsamples/fp16"
+       --mode "sparse eager/fp16" --mode "sparse graph/fp32" --mode "sparse graph, overlapped upsamples/fp32"
        --mode "sparse graph, whole head/fp32" --mode "sparse eager/fp32" --mode "dense graph/fp16" --mode "dense graph/fp32")
 { cat /tmp/ra/env.txt; "$bench" --weights "$weights" --las "$las" "${modes[@]}"; } > "$OUT/detector.log" 2>&1
 echo "bench_detector_cuda rc=$?"

@@ -1,9 +1,9 @@
 // The whole detector on the GPU per 100 ms frame, by stage: point upload, the CUDA pillarizer,
 // the network (PFN .. head + candidate selection; a CUDA graph replay, or eager launches), the
 // candidate download, and the CPU's decode + NMS; fp32 and fp16; the sparse backbone against
-// the same weights run densely; the split head against the whole head; the graph with
-// speculative site capacities against the graph at the bounds; the in-graph pillarizer against
-// PillarizerCuda (docs/network.md, "Measured").
+// the same weights run densely; the split head against the whole head; overlapped upsamples
+// against one stream; the graph with speculative site capacities against the graph at the
+// bounds; the in-graph pillarizer against PillarizerCuda (docs/network.md, "Measured").
 // Frames: by default 8 Avia-like frames of the synthetic ray-cast scene of
 // examples/common/synthetic_sites.hpp (--points returns each), replayed in turn; with --las
 // the 100 ms frames with points of a LAS file (the CPU benchmark's reader, las_frames.hpp),
@@ -167,17 +167,20 @@ int main(int argc, char** argv) {
       PillarizerMode pillarizer;
       bool speculative;  // CudaNetworkOptions::speculative_capacities
       bool split_head = true;  // CudaNetworkOptions::split_head
+      bool overlap = false;    // CudaNetworkOptions::overlap_upsamples
     };
     const auto sparse = BackboneMode::sparse, dense = BackboneMode::dense;
     const auto in_graph = PillarizerMode::in_graph, thrust = PillarizerMode::thrust;
     const Mode modes[] = {{"sparse graph", Precision::fp16, sparse, true, in_graph, true},
                           {"sparse graph, whole head", Precision::fp16, sparse, true, in_graph, true, false},
+                          {"sparse graph, overlapped upsamples", Precision::fp16, sparse, true, in_graph, true, true, true},
                           {"sparse graph, bound capacities", Precision::fp16, sparse, true, in_graph, false},
                           {"sparse graph, thrust pillarizer", Precision::fp16, sparse, true, thrust, true},
                           {"sparse eager", Precision::fp16, sparse, false, in_graph, true},
                           {"dense graph", Precision::fp16, dense, true, in_graph, true},
                           {"sparse graph", Precision::fp32, sparse, true, in_graph, true},
                           {"sparse graph, whole head", Precision::fp32, sparse, true, in_graph, true, false},
+                          {"sparse graph, overlapped upsamples", Precision::fp32, sparse, true, in_graph, true, true, true},
                           {"sparse graph, bound capacities", Precision::fp32, sparse, true, in_graph, false},
                           {"sparse eager", Precision::fp32, sparse, false, in_graph, true},
                           {"dense graph", Precision::fp32, dense, true, in_graph, true}};
@@ -198,6 +201,7 @@ int main(int argc, char** argv) {
       o.pillarizer = m.pillarizer;
       o.speculative_capacities = m.speculative;
       o.split_head = m.split_head;
+      o.overlap_upsamples = m.overlap;
       CudaNetwork gpu(cpu.layers(), cpu.config().pillars, o);
       device = gpu.device_name();
       HeadOutput head;
@@ -243,7 +247,7 @@ int main(int argc, char** argv) {
                   sw = stats_of(wall);
       char row[512];
       std::snprintf(row, sizeof row,
-                    "| %-31s | %s | %7.3f | %7.3f | %7.3f (%7.3f) | %7.3f | %7.3f | %8.3f (%8.3f) | %6lld | %6lld | "
+                    "| %-34s | %s | %7.3f | %7.3f | %7.3f (%7.3f) | %7.3f | %7.3f | %8.3f (%8.3f) | %6lld | %6lld | "
                     "%8lld | %4lld | %lld | %lld (%lld) | %lld (%lld) | %lld |",
                     m.name, precision_name(m.precision), su.median, sp.median, sn.median, sn.min, sd.median, sq.median,
                     sw.median, sw.p90, (long long)median_of(pillars), (long long)median_of(sites),
@@ -262,6 +266,7 @@ int main(int argc, char** argv) {
       r["graph_nodes"] = gpu.graph_nodes();
       r["speculative_capacities"] = m.speculative;
       r["split_head"] = m.split_head;
+      r["overlap_upsamples"] = m.overlap;
       r["site_capacities"] = gpu.site_capacities();
       r["pillarizer"] = m.pillarizer == PillarizerMode::in_graph ? "in_graph" : "thrust";
       const auto put = [&](const char* k, const Stats& s) {

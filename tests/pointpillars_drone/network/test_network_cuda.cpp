@@ -169,22 +169,25 @@ std::string frame_info(const Model& m, const TestFrame& f) {
 TEST_CASE("fp32: the CUDA network's head outputs equal the CPU network's", "[cuda][fp32]") {
   for (const Model* m : {&tiny_model(), &medium_model()}) {
     const auto& frames = frames_of(*m);
-    for (bool graph : {true, false}) {
+    for (bool graph : {true, false})
+    for (bool overlap : {false, true}) {  // the upsamples on their own stream (a graph branch)
       CudaNetworkOptions o;
       o.graph = graph;
+      o.overlap_upsamples = overlap;
       CudaNetwork gpu(m->layers(), m->config().pillars, o);
       for (int pass = 0; pass < 2; ++pass)
         for (const TestFrame& f : frames) {
-          INFO(frame_info(*m, f) << (graph ? ", graph" : ", eager") << ", pass " << pass);
+          INFO(frame_info(*m, f) << (graph ? ", graph" : ", eager") << (overlap ? ", overlapped upsamples" : "")
+                                 << ", pass " << pass);
           HeadOutput out = poisoned();
           CudaFrameTimes t;
           gpu.run(f.pillars, out, &t);
           const auto e = check_head(out, f.cpu, kTolFp32);
           CHECK(gpu.last_head_sites() == f.cpu.num_sites());
           if (pass == 0)
-            std::printf("fp32 %-6s %-5s %-12s sites %6lld: max rel error cls %.2e box %.2e dir %.2e; network %.3f ms\n",
-                        m->name.c_str(), graph ? "graph" : "eager", f.name.c_str(), (long long)out.num_sites(),
-                        e[0].worst, e[1].worst, e[2].worst, t.network_ms);
+            std::printf("fp32 %-6s %-5s%s %-12s sites %6lld: max rel error cls %.2e box %.2e dir %.2e; network %.3f ms\n",
+                        m->name.c_str(), graph ? "graph" : "eager", overlap ? " overlap" : "", f.name.c_str(),
+                        (long long)out.num_sites(), e[0].worst, e[1].worst, e[2].worst, t.network_ms);
         }
       // Steady state: a third pass over the same frames allocates nothing, and (the site
       // capacities having seen every frame; they shrink only after 64 frames) captures nothing.
@@ -201,12 +204,14 @@ TEST_CASE("fp32: the CUDA network's head outputs equal the CPU network's", "[cud
 }
 
 TEST_CASE("fp16: the CUDA network is within the tolerance of fp16 storage", "[cuda][fp16]") {
-  for (const Model* m : {&tiny_model(), &medium_model()}) {
+  for (const Model* m : {&tiny_model(), &medium_model()})
+  for (bool overlap : {false, true}) {
     CudaNetworkOptions o;
     o.precision = Precision::fp16;
+    o.overlap_upsamples = overlap;
     CudaNetwork gpu(m->layers(), m->config().pillars, o);
     for (const TestFrame& f : frames_of(*m)) {
-      INFO(frame_info(*m, f));
+      INFO(frame_info(*m, f) << (overlap ? ", overlapped upsamples" : ""));
       HeadOutput out = poisoned();
       gpu.run(f.pillars, out);
       const auto e32 = check_head(out, f.cpu, kTolFp16);

@@ -333,6 +333,13 @@ class NetworkGpu final : public NetworkGpuBase {
       ctx_ = std::make_unique<scu::Context>(stream_);
       for (auto& ev : ev_) SCATTERCONV_CUDA_CHECK(cudaEventCreate(&ev));
       SCATTERCONV_CUDA_CHECK(cudaEventCreate(&ev_mid_));
+      if (overlap()) {  // the upsamples' stream, its own cuBLAS handle and workspace
+        SCATTERCONV_CUDA_CHECK(cudaStreamCreateWithFlags(&side_stream_, cudaStreamNonBlocking));
+        side_ctx_ = std::make_unique<scu::Context>(side_stream_);
+        for (auto& ev : ev_fork_) SCATTERCONV_CUDA_CHECK(cudaEventCreateWithFlags(&ev, cudaEventDisableTiming));
+        SCATTERCONV_CUDA_CHECK(cudaEventCreateWithFlags(&ev_join_, cudaEventDisableTiming));
+        block_out_.resize(L_.blocks.size());
+      }
       upload_weights();
       n_sites_ = 1;  // the concat
       for (const auto& block : L_.blocks)
@@ -502,6 +509,15 @@ class NetworkGpu final : public NetworkGpuBase {
     }
     if (ev_mid_) cudaEventDestroy(ev_mid_);
     ev_mid_ = nullptr;
+    for (auto& ev : ev_fork_) {
+      if (ev) cudaEventDestroy(ev);
+      ev = nullptr;
+    }
+    if (ev_join_) cudaEventDestroy(ev_join_);
+    ev_join_ = nullptr;
+    side_ctx_.reset();
+    if (side_stream_) cudaStreamDestroy(side_stream_);
+    side_stream_ = nullptr;
     ctx_.reset();  // the cuBLAS handle uses the stream
     if (stream_) cudaStreamDestroy(stream_);
     stream_ = nullptr;
@@ -670,7 +686,7 @@ class NetworkGpu final : public NetworkGpuBase {
     *min_logit_host_.data() = std::numeric_limits<double>::infinity();
     SCATTERCONV_CUDA_CHECK(cudaMemcpyAsync(min_logit_dev_.data(), min_logit_host_.data(), sizeof(double),
                                            cudaMemcpyHostToDevice, stream_));
-    ctx_->site_count = scu::SiteCount::device;
+    set_site_count(scu::SiteCount::device);
     input_.num_sites = -1;
     capping_ = false;
     forward();
@@ -680,6 +696,11 @@ class NetworkGpu final : public NetworkGpuBase {
   }
 
   bool speculative() const { return opt_.graph && !dense() && opt_.speculative_capacities; }
+  bool overlap() const { return !dense() && opt_.overlap_upsamples; }
+  void set_site_count(scu::SiteCount c) {
+    ctx_->site_count = c;
+    if (side_ctx_) side_ctx_->site_count = c;
+  }
 
   // The capacity a count of n sites asks for at capped layer i, at most its bound.
   int64_t capacity_for(int i, int64_t n) const { return std::min(site_bound_[size_t(i)], speculative_capacity(n)); }
@@ -814,14 +835,14 @@ class NetworkGpu final : public NetworkGpuBase {
       forward();
     };
     if (!opt_.graph) {
-      ctx_->site_count = scu::SiteCount::host;
+      set_site_count(scu::SiteCount::host);
       input_.num_sites = host_pillars;
       capping_ = false;
       body();
       return;
     }
     if (!exec) {
-      ctx_->site_count = scu::SiteCount::device;
+      set_site_count(scu::SiteCount::device);
       input_.num_sites = -1;
       capping_ = speculative();
       cudaGraph_t graph = nullptr;
@@ -1004,8 +1025,12 @@ class NetworkGpu final : public NetworkGpuBase {
       Tensor* bufs[2] = {&a_, &b_};
       int which = 0, site = 0;
       for (size_t b = 0; b < blocks_.size(); ++b) {
-        for (const Layer& l : blocks_[b]) {
-          Tensor& out = *bufs[which];
+        for (size_t li = 0; li < blocks_[b].size(); ++li) {
+          const Layer& l = blocks_[b][li];
+          // Overlapped upsamples read a block's output while the next block runs: it has a
+          // buffer of its own then, not one of the two the next block's convs take in turn.
+          const bool last = li + 1 == blocks_[b].size();
+          Tensor& out = overlap() && last ? block_out_[b] : *bufs[which];
           scu::ConvOptions o;
           o.relu = l.desc->relu;
           if (l.desc->kind == LayerKind::sparse_conv) {
@@ -1027,9 +1052,19 @@ class NetworkGpu final : public NetworkGpuBase {
         o.input_index = &block_index_[b];
         o.output_index = &up_index_[b];
         site_options(o, site);
-        scu::sparse_conv_transpose2d_into(ctx, *in, u.w.data(), u.b.data(), u.desc->out_channels, u.desc->params,
-                                          ups_[b], o);
+        scu::Context* up_ctx = &ctx;
+        if (overlap()) {  // fork: the upsample on the side stream, after the block (a graph branch)
+          SCATTERCONV_CUDA_CHECK(cudaEventRecord(ev_fork_[b], s));
+          SCATTERCONV_CUDA_CHECK(cudaStreamWaitEvent(side_stream_, ev_fork_[b], 0));
+          up_ctx = side_ctx_.get();
+        }
+        scu::sparse_conv_transpose2d_into(*up_ctx, *in, u.w.data(), u.b.data(), u.desc->out_channels,
+                                          u.desc->params, ups_[b], o);
         site_seen_[size_t(site++)] = ups_[b].capacity;
+      }
+      if (overlap()) {  // join before the concat
+        SCATTERCONV_CUDA_CHECK(cudaEventRecord(ev_join_, side_stream_));
+        SCATTERCONV_CUDA_CHECK(cudaStreamWaitEvent(s, ev_join_, 0));
       }
       std::vector<const Tensor*> cat_in;
       std::vector<const scu::DeviceSiteIndex*> cat_ix;
@@ -1183,6 +1218,11 @@ class NetworkGpu final : public NetworkGpuBase {
   std::unique_ptr<scu::Context> ctx_;
   cudaEvent_t ev_[5] = {};
   cudaEvent_t ev_mid_ = nullptr;  // between the in-graph pillarizer and the network (a graph node)
+  // overlap_upsamples: the upsamples' stream and Context, a fork event per block, the join
+  cudaStream_t side_stream_ = nullptr;
+  std::unique_ptr<scu::Context> side_ctx_;
+  cudaEvent_t ev_fork_[scu::detail::kMaxConcatInputs] = {};
+  cudaEvent_t ev_join_ = nullptr;
   bool mid_recorded_ = false;
   cudaGraphExec_t graph_exec_ = nullptr;
   std::unique_ptr<gpu::PillarizerCuda> pillarizer_;  // PillarizerMode::thrust, made at first use
@@ -1215,8 +1255,9 @@ class NetworkGpu final : public NetworkGpuBase {
   scu::PinnedBuffer<int32_t> pillar_count_host_, counts_host_;
   scu::PinnedBuffer<double> min_logit_host_;
   scu::DeviceBuffer<double> min_logit_dev_;
-  // sparse maps
+  // sparse maps (block_out_: each block's output, with overlap_upsamples)
   Tensor input_, a_, b_, cat_;
+  std::vector<Tensor> block_out_;
   std::vector<Tensor> ups_;
   std::vector<scu::DeviceSiteIndex> block_index_, up_index_;
   scu::DeviceSiteIndex head_index_;

@@ -71,6 +71,11 @@ struct CudaNetworkOptions {
   // the candidates alone; docs/network.md). false: the whole 1x1 conv as run() does (the
   // reference the split is measured against; the same candidates within float rounding).
   bool split_head = true;
+  // Sparse backbone: each block's upsample on a second stream (its own Context: cuBLAS handle
+  // and workspace), concurrent with the next blocks, joined before the concat (in the graph: a
+  // branch). The same kernels on the same data: the same outputs. Measured against false in
+  // docs/network.md; off by default until it is.
+  bool overlap_upsamples = false;
   int device = 0;  // CUDA device ordinal
 };
 
