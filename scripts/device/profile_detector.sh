@@ -5,7 +5,9 @@
 #   bash scripts/device/profile_detector.sh [WEIGHTS]
 #
 # 0. builds the benchmarks (run_all.sh build), test_cuda_ops and test_network_cuda, and runs
-#    them (the network's "[cuda]" cases; tests.log);
+#    them (the network's "[cuda]" cases; tests.log); then, in this order (each step under a
+#    timeout, so that a call cut short still brings back the first ones): 2, 3 (graph fp16),
+#    1, 3 (graph fp32, eager fp16);
 # 1. bench_conv_cuda's backbone cases (bench.log: the whole backbone + head, bounds vs capped,
 #    sparse vs cuDNN) and its fp16 single-layer rows of the tiled kernels (32 or 64 input
 #    channels per step), gather_gemm and automatic;
@@ -32,52 +34,19 @@ cp /tmp/ra/build.log "$OUT/" 2>/dev/null
 [ -x $build/bench_cuda/bench_conv_cuda ] || { echo "profile_detector.sh: build failed"; tail -30 /tmp/ra/build.log; exit 1; }
 export LD_LIBRARY_PATH=$(pwd)/.devdeps/lib/x86_64-linux-gnu:${LD_LIBRARY_PATH:-}
 # The CUDA tests first (they check what the timings below run): operators, then the network.
-$build/tests_cuda/test_cuda_ops > /tmp/ops.log 2>&1
+timeout 120 $build/tests_cuda/test_cuda_ops > /tmp/ops.log 2>&1
 echo "test_cuda_ops rc=$?: $(grep -E 'All tests passed|test cases' /tmp/ops.log | tail -1)"
-$build/test_network_cuda "[cuda]" > /tmp/net.log 2>&1
+timeout 240 $build/test_network_cuda "[cuda]" > /tmp/net.log 2>&1
 echo "test_network_cuda rc=$?: $(grep -E 'All tests passed|test cases' /tmp/net.log | tail -1)"
 cat /tmp/ops.log /tmp/net.log > "$OUT/tests.log"
 grep -E "FAILED|failed" "$OUT/tests.log" | head -20
-$build/bench_cuda/bench_conv_cuda --benchmark_filter='backbone|fp16/tiled|fp16/gather_gemm|fp16/automatic' \
-  > "$OUT/bench.log" 2>&1
-echo "bench_conv_cuda rc=$?"
-grep -E "^device|^measured|sparse backbone" "$OUT/bench.log" | head -20
-sed -n '/^| case/,$p' "$OUT/bench.log" | head -80
-mkdir -p /tmp/ed && tar xzf build-evaluator/eval_data.tgz -C /tmp/ed
-las=$(ls /tmp/ed/*/test/test_field_enter_late.las | head -1)
-bench=$build/pointpillars_drone/detector/bench_detector_cuda
-modes=(--mode "sparse graph/fp16" --mode "sparse graph, whole head/fp16" --mode "sparse graph, overlapped upsamples/fp16"
-       --mode "sparse eager/fp16" --mode "sparse graph/fp32" --mode "sparse graph, overlapped upsamples/fp32"
-       --mode "sparse graph, whole head/fp32" --mode "sparse eager/fp32" --mode "dense graph/fp16" --mode "dense graph/fp32")
-{ cat /tmp/ra/env.txt; "$bench" --weights "$weights" --las "$las" "${modes[@]}"; } > "$OUT/detector.log" 2>&1
-echo "bench_detector_cuda rc=$?"
-grep -E "^bench_detector_cuda:|^\|" "$OUT/detector.log"
-ncu_bin=$(command -v ncu || ls /opt/nvidia/nsight-compute/*/ncu /usr/local/cuda/bin/ncu 2>/dev/null | head -1)
-[ -n "$ncu_bin" ] || { echo "profile_detector.sh: no ncu on this machine"; exit 1; }
-# Graph modes with --graph-profiling node: each kernel node of the replayed graph is timed, at
-# the grid sizes the capped capacities give it (what the frame really runs).
-for run in "graph_fp16:sparse graph/fp16" "eager_fp16:sparse eager/fp16" "graph_fp32:sparse graph/fp32"; do
-  tag=${run%%:*}; mode=${run#*:}
-  gp=(); case $tag in graph_*) gp=(--graph-profiling node) ;; esac
-  "$ncu_bin" --clock-control none "${gp[@]}" --nvtx --nvtx-include "timed/" \
-    --metrics gpu__time_duration.sum --csv --print-units base --log-file "$OUT/ncu_$tag.csv" \
-    "$bench" --weights "$weights" --las "$las" --scenes 10 --frames 10 --mode "$mode" > /tmp/ncu_$tag.txt 2>&1
-  echo "ncu $tag rc=$? ($(grep -c gpu__time_duration "$OUT/ncu_$tag.csv") kernels)"
-  tail -3 /tmp/ncu_$tag.txt
-  if [ "$(grep -c gpu__time_duration "$OUT/ncu_$tag.csv")" = 0 ]; then  # the NVTX filter found nothing
-    "$ncu_bin" --clock-control none "${gp[@]}" --metrics gpu__time_duration.sum --csv \
-      --print-units base --log-file "$OUT/ncu_$tag.csv" "$bench" --weights "$weights" --las "$las" --scenes 10 \
-      --frames 10 --mode "$mode" > /tmp/ncu_$tag.txt 2>&1
-    echo "ncu $tag without the NVTX filter rc=$? ($(grep -c gpu__time_duration "$OUT/ncu_$tag.csv") kernels)"
-    touch /tmp/unfiltered_$tag
-  fi
-done
-python3 - "$OUT" <<'EOF' | tee "$OUT/kernels.md"
+cat > /tmp/kernels_md.py <<'EOF'
 import csv, io, re, sys, collections
 out = sys.argv[1]
 frames = 10  # the timed frames (NVTX range), every kernel of each
 import os
 for p in ("graph_fp16", "eager_fp16", "graph_fp32"):
+    if not os.path.exists(f"{out}/ncu_{p}.csv"): continue
     # Without the NVTX filter: the 10 warm-up frames and the constructor's sizing pass too.
     frames = 20 if os.path.exists(f"/tmp/unfiltered_{p}") else 10
     if frames == 20: print(f"({p}: NVTX filter found nothing; all kernels of 20 frames + the sizing pass)")
@@ -99,4 +68,53 @@ for p in ("graph_fp16", "eager_fp16", "graph_fp32"):
         print(f"| `{name}` | {count[name]/frames:.1f} | {ns/frames/1000:.2f} | {ns/count[name]/1000:.2f} | "
               f"{100*ns/all_ns:.1f}% | {grids[name]} |")
     print()
+    per = len(rows) // frames  # one frame's kernels in launch order (the frames repeat them)
+    print(f"### {p}: the first frame's {per} kernels in order\n")
+    print("| # | kernel | grid x block | us |\n|---:|---|---|---:|")
+    for i, r in enumerate(rows[:per]):
+        name = re.sub(r"\(.*", "", r["Kernel Name"]).strip()[:70]
+        print(f"| {i} | `{name}` | {r['Grid Size']} x {r['Block Size']} | "
+              f"{float(r['Metric Value'].replace(',', '')) / 1000:.2f} |")
+    print()
 EOF
+mkdir -p /tmp/ed && tar xzf build-evaluator/eval_data.tgz -C /tmp/ed
+las=$(ls /tmp/ed/*/test/test_field_enter_late.las | head -1)
+bench=$build/pointpillars_drone/detector/bench_detector_cuda
+modes=(--mode "sparse graph/fp16" --mode "sparse graph, whole head/fp16" --mode "sparse graph, overlapped upsamples/fp16"
+       --mode "sparse eager/fp16" --mode "sparse graph/fp32" --mode "sparse graph, overlapped upsamples/fp32"
+       --mode "sparse graph, whole head/fp32" --mode "sparse eager/fp32" --mode "dense graph/fp16" --mode "dense graph/fp32")
+{ cat /tmp/ra/env.txt; timeout 150 "$bench" --weights "$weights" --las "$las" "${modes[@]}"; } > "$OUT/detector.log" 2>&1
+echo "bench_detector_cuda rc=$?"
+grep -E "^bench_detector_cuda:|^\|" "$OUT/detector.log"
+ncu_bin=$(command -v ncu || ls /opt/nvidia/nsight-compute/*/ncu /usr/local/cuda/bin/ncu 2>/dev/null | head -1)
+[ -n "$ncu_bin" ] || echo "profile_detector.sh: no ncu on this machine"
+# Graph modes with --graph-profiling node: each kernel node of the replayed graph is timed, at
+# the grid sizes the capped capacities give it (what the frame really runs).
+profile() {  # TAG MODE
+  local tag=$1 mode=$2 gp=()
+  [ -n "$ncu_bin" ] || return
+  case $tag in graph_*) gp=(--graph-profiling node) ;; esac
+  timeout 100 "$ncu_bin" --clock-control none "${gp[@]}" --nvtx --nvtx-include "timed/" \
+    --metrics gpu__time_duration.sum --csv --print-units base --log-file "$OUT/ncu_$tag.csv" \
+    "$bench" --weights "$weights" --las "$las" --scenes 10 --frames 10 --mode "$mode" > /tmp/ncu_$tag.txt 2>&1
+  echo "ncu $tag rc=$? ($(grep -c gpu__time_duration "$OUT/ncu_$tag.csv") kernels)"
+  tail -3 /tmp/ncu_$tag.txt
+  if [ "$(grep -c gpu__time_duration "$OUT/ncu_$tag.csv")" = 0 ]; then  # the NVTX filter found nothing
+    timeout 100 "$ncu_bin" --clock-control none "${gp[@]}" --metrics gpu__time_duration.sum --csv \
+      --print-units base --log-file "$OUT/ncu_$tag.csv" "$bench" --weights "$weights" --las "$las" --scenes 10 \
+      --frames 10 --mode "$mode" > /tmp/ncu_$tag.txt 2>&1
+    echo "ncu $tag without the NVTX filter rc=$? ($(grep -c gpu__time_duration "$OUT/ncu_$tag.csv") kernels)"
+    touch /tmp/unfiltered_$tag
+  fi
+  python3 /tmp/kernels_md.py "$OUT" > "$OUT/kernels.md"
+}
+profile graph_fp16 "sparse graph/fp16"
+cat "$OUT/kernels.md"
+timeout 150 $build/bench_cuda/bench_conv_cuda \
+  --benchmark_filter='backbone|fp16/tiled/|fp16/tiled-k32|fp16/gather_gemm|fp16/automatic' > "$OUT/bench.log" 2>&1
+echo "bench_conv_cuda rc=$?"
+grep -E "^device|^measured|sparse backbone" "$OUT/bench.log" | head -20
+sed -n '/^| case/,$p' "$OUT/bench.log" | head -80
+profile graph_fp32 "sparse graph/fp32"
+profile eager_fp16 "sparse eager/fp16"
+sed -n '/^## graph_fp32/,$p' "$OUT/kernels.md" | head -30
