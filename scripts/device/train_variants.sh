@@ -37,7 +37,7 @@ while [ $# -gt 0 ]; do
     --cpu) pass+=(--cpu); shift ;;
     --fake) pass+=(--fake --fake-preset tiny); shift ;;
     --) shift; extra=("$@"); break ;;
-    -h|--help) sed -n '2,26p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,23p' "$0"; exit 0 ;;
     *) echo "train_variants.sh: unknown option '$1' (see --help)" >&2; exit 2 ;;
   esac
 done
