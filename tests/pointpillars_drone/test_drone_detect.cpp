@@ -115,6 +115,7 @@ TEST_CASE("drone-detect rejects bad arguments and bad files with a message", "[d
   usage_error("--weights w --sensor-transform 2,0,0,0,0,1,0,0,0,0,1,0,0,0,0,1 x.las", "not rigid");
   usage_error("--weights w --cluster-ring-ratio -1 x.las", "--cluster-ring-ratio must be a finite number >= 0");
   usage_error("--weights w --cluster-extent nan x.las", "--cluster-extent");
+  usage_error("--weights w --cluster-connect inf x.las", "--cluster-connect");
   r = run("--weights " + work + "/missing.safetensors x.las");
   REQUIRE(r.first == 1);
   REQUIRE_THAT(r.second, Catch::Matchers::Contains("missing.safetensors"));

@@ -180,6 +180,58 @@ TEST_CASE("the ring test: a roof edge continues past the footprint, a second dro
   CHECK(pair[1].box.z == Approx(2.0f));
 }
 
+TEST_CASE("the connectivity test: a stripe of a wall continues past the footprint, a drone does not",
+          "[refine_altitude]") {
+  // A wall's top edge as the scan pattern leaves it: a stripe of returns at z 1.0 along y from
+  // 0 to 3 m, 0.1 m apart (x 0 .. 0.1). Inside the 1.6 m footprint centred at the origin only
+  // y 0 .. 0.8 of it: compact (0.8 m), nothing above or below. Only its connection to the rest
+  // of the stripe, outside the footprint, tells it from a drone.
+  std::vector<P> pts;
+  for (int i = 0; i <= 30; ++i) pts.push_back({0.05f * float(i % 3), 0.1f * float(i), 1.0f});
+  AltitudeRefineOptions plain = keep();
+  plain.connect_m = 0;
+  std::vector<Detection> a{box_at(0, 0, 0.6f)};
+  CHECK(refine_altitude(a, pts.data(), pts.size(), AnchorConfig{}, plain) == 1);
+  CHECK(a[0].box.z == Approx(1.0f));  // without the test: taken for a drone
+  const AltitudeRefineOptions connected = keep();  // the default: connect_m 0.25
+  REQUIRE(connected.connect_m == 0.25);
+  std::vector<Detection> b{box_at(0, 0, 0.6f)};
+  CHECK(refine_altitude(b, pts.data(), pts.size(), AnchorConfig{}, connected) == 0);
+  CHECK(b[0].box.z == 0.6f);  // rejected: the stripe spans 3 m
+  std::vector<Detection> dropped{box_at(0, 0, 0.6f)};
+  CHECK(refine_altitude(dropped, pts.data(), pts.size(), AnchorConfig{}, on()) == 0);
+  CHECK(dropped.empty());
+  // A drone in the same column 0.6 m higher (12 returns within 0.15 m), and the stripe denser
+  // inside the footprint (18 returns) so that its window is tried first: without the test the
+  // stripe wins, with it the drone.
+  std::vector<P> both = pts;
+  for (int i = 0; i <= 8; ++i) both.push_back({0.1f, 0.1f * float(i), 1.02f});
+  for (int i = 0; i < 12; ++i) both.push_back({-0.4f + 0.05f * float(i % 4), -0.5f + 0.05f * float(i / 4), 1.6f});
+  std::vector<Detection> c{box_at(0, 0, 0.9f)};
+  CHECK(refine_altitude(c, both.data(), both.size(), AnchorConfig{}, plain) == 1);
+  CHECK(c[0].box.z == Approx(1.01f).margin(0.011));
+  std::vector<Detection> d{box_at(0, 0, 0.9f)};
+  CHECK(refine_altitude(d, both.data(), both.size(), AnchorConfig{}, connected) == 1);
+  CHECK(d[0].box.z == Approx(1.6f));
+  // A drone touching a structure is lost with it (documented: closer than connect_m). A stripe
+  // from y 0.3 to 3 m and a drone 0.15 m beside its end at the same height: inside the footprint
+  // together they are compact (0.8 m), but connected to the stripe's 2.2 m outside.
+  std::vector<P> touching;
+  for (int i = 0; i <= 27; ++i) touching.push_back({0.05f * float(i % 3), 0.3f + 0.1f * float(i), 1.0f});
+  for (int i = 0; i < 12; ++i) touching.push_back({0.05f * float(i % 4), 0.05f * float(i / 4), 1.0f});
+  std::vector<Detection> e{box_at(0, 0, 0.6f)}, f{box_at(0, 0, 0.6f)};
+  CHECK(refine_altitude(e, touching.data(), touching.size(), AnchorConfig{}, plain) == 1);
+  CHECK(e[0].box.z == Approx(1.0f));
+  CHECK(refine_altitude(f, touching.data(), touching.size(), AnchorConfig{}, connected) == 0);
+  CHECK(f[0].box.z == 0.6f);
+  // Farther than connect_m (0.4 m beside the stripe's end and 0.3 m higher) the drone is its own
+  // component: the window over both is rejected, the drone's alone (the later heights) is kept.
+  for (size_t i = 28; i < touching.size(); ++i) touching[i].y -= 0.25f, touching[i].z = 1.3f;
+  std::vector<Detection> g{box_at(0, -0.3f, 0.6f)};
+  CHECK(refine_altitude(g, touching.data(), touching.size(), AnchorConfig{}, connected) == 1);
+  CHECK(g[0].box.z == Approx(1.3f));
+}
+
 TEST_CASE("bad refinement options are named", "[refine_altitude]") {
   AltitudeRefineOptions o = on();
   o.window_m = 0;
@@ -195,6 +247,10 @@ TEST_CASE("bad refinement options are named", "[refine_altitude]") {
   o.ring_ratio = -1;
   CHECK_THROWS_WITH(refine_altitude(dets, p.data(), p.size(), AnchorConfig{}, o),
                     Catch::Matchers::Contains("ring ratio >= 0"));
+  o = on();
+  o.connect_m = NAN;
+  CHECK_THROWS_WITH(refine_altitude(dets, p.data(), p.size(), AnchorConfig{}, o),
+                    Catch::Matchers::Contains("finite connect step"));
   o = on();
   o.max_extent_m = NAN;
   CHECK_THROWS_WITH(refine_altitude(dets, p.data(), p.size(), AnchorConfig{}, o),

@@ -58,6 +58,9 @@ options:
   --cluster-ring M      and the returns within M metres around its footprint at its height
                         number at most --cluster-ring-ratio R times its points (default M 0:
                         off; R 2)
+  --cluster-connect M   and the returns connected to it (chains of steps <= M metres through
+                        the frame's returns) still span at most the --cluster-extent: not a
+                        stripe of a wall, an edge or the ground (default 0.25; 0 turns it off)
   --keep-unsupported    keep a box with no drone-like cluster, at the network's z (default:
                         drop it; --drop-unsupported)
   --range x0,y0,z0,x1,y1,z1
@@ -161,6 +164,8 @@ int main(int argc, char** argv) {
       refine.guard_ratio = parse_numbers(a, value(), 1)[0];
     } else if (a == "--cluster-ring") {
       refine.ring_m = parse_numbers(a, value(), 1)[0];
+    } else if (a == "--cluster-connect") {
+      refine.connect_m = parse_numbers(a, value(), 1)[0];
     } else if (a == "--cluster-ring-ratio") {
       refine.ring_ratio = parse_numbers(a, value(), 1)[0];
       if (!(refine.ring_ratio >= 0)) usage_error("--cluster-ring-ratio must be a finite number >= 0");

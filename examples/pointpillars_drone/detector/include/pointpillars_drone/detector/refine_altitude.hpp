@@ -13,8 +13,10 @@
 #include <algorithm>
 #include <cmath>
 #include <cstddef>
+#include <cstdint>
 #include <stdexcept>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "pointpillars_drone/postprocess/anchors.hpp"
@@ -42,6 +44,14 @@ struct AltitudeRefineOptions {
   // returns as the first, hence a ratio above 1). ring_m <= 0 turns the test off.
   double ring_m = 0.0;
   double ring_ratio = 2.0;
+  // And not a patch of something larger: the returns connected to the window's (3D chains of
+  // steps of at most connect_m, through the frame's returns near the box) still span at most
+  // max_extent_m in bird's-eye view. The scan pattern covers a wall, a roof edge or the ground
+  // in stripes, so a stripe's part inside the footprint can look like a drone in the window and
+  // its shells; the rest of the stripe, outside the footprint, is connected to it. A drone
+  // closer than connect_m to a structure is lost with it. connect_m <= 0 turns the test off
+  // (or max_extent_m <= 0). Chosen on the twin's validation scenarios (docs/postprocess.md).
+  double connect_m = 0.25;
   // A detection with no accepted cluster: true (the default) drops it: no drone-like returns
   // inside the box, nothing to place in 3D; false keeps it with the network's z.
   bool drop_unsupported = true;
@@ -54,6 +64,8 @@ struct AltitudeRefineOptions {
     if (!std::isfinite(ring_m) || !(ring_ratio >= 0) || !std::isfinite(ring_ratio))
       throw std::invalid_argument("altitude refinement needs a finite ring and a ring ratio >= 0 (got " +
                                   std::to_string(ring_m) + ", " + std::to_string(ring_ratio) + ")");
+    if (!std::isfinite(connect_m))
+      throw std::invalid_argument("altitude refinement needs a finite connect step (got " + std::to_string(connect_m) + ")");
     if (!std::isfinite(max_extent_m) || !std::isfinite(guard_ratio) || !(guard_m >= 0) || !std::isfinite(guard_m))
       throw std::invalid_argument("altitude refinement needs finite max extent and guard ratio and a guard >= 0 (got " +
                                   std::to_string(max_extent_m) + ", " + std::to_string(guard_ratio) + ", " +
@@ -75,13 +87,87 @@ struct AltitudeRefineScratch {
   std::vector<FootprintPoint> points;
   std::vector<Window> windows;
   std::vector<double> ring;  // heights of the returns in the ring around the footprint, sorted
+  // The connectivity test: the returns near the box (box frame u, v and z), a grid of cells of
+  // connect_m over them (cell keys sorted with the point indices), the component's frontier.
+  std::vector<FootprintPoint> near;
+  std::vector<std::pair<int64_t, int32_t>> cells;
+  std::vector<int32_t> frontier;
+  std::vector<char> reached;
 };
+
+namespace detail {
+// Cell key of a point for the connectivity test's grid (cells of `step`): 21 bits per axis,
+// offset to be non-negative (+-1e6 cells, far beyond a box's neighbourhood).
+inline int64_t connect_cell(double u, double v, double z, double step) {
+  const auto q = [step](double x) { return int64_t(std::floor(x / step)) + (int64_t(1) << 20); };
+  return (q(u) << 42) | (q(v) << 21) | q(z);
+}
+
+// The grid over scratch.near: (cell key, index) sorted.
+inline void build_connect_cells(double step, AltitudeRefineScratch& s) {
+  s.cells.clear();
+  for (std::size_t i = 0; i < s.near.size(); ++i)
+    s.cells.push_back({connect_cell(s.near[i].u, s.near[i].v, s.near[i].z, step), int32_t(i)});
+  std::sort(s.cells.begin(), s.cells.end());
+}
+
+// Whether the returns connected to fp[first..last] (steps <= step, in 3D, through s.near, which
+// holds fp's points too, with s.cells built) span at most extent in (u, v). Breadth-first: each
+// point is looked at once, and the search stops as soon as the span passes extent.
+inline bool connected_span_within(const std::vector<AltitudeRefineScratch::FootprintPoint>& fp, std::size_t first,
+                                  std::size_t last, double step, double extent, AltitudeRefineScratch& s) {
+  const auto& near = s.near;
+  const auto cell_range = [&s](int64_t k) {
+    return std::equal_range(s.cells.begin(), s.cells.end(), std::make_pair(k, int32_t(0)),
+                            [](const std::pair<int64_t, int32_t>& a, const std::pair<int64_t, int32_t>& b) {
+                              return a.first < b.first;
+                            });
+  };
+  s.reached.assign(near.size(), 0);
+  s.frontier.clear();
+  // Seeds: the near points that are the window's (near holds them with the same coordinates).
+  for (std::size_t i = first; i <= last; ++i) {
+    const auto r = cell_range(connect_cell(fp[i].u, fp[i].v, fp[i].z, step));
+    for (auto it = r.first; it != r.second; ++it) {
+      const std::size_t j = std::size_t(it->second);
+      if (!s.reached[j] && near[j].u == fp[i].u && near[j].v == fp[i].v && near[j].z == fp[i].z) {
+        s.reached[j] = 1;
+        s.frontier.push_back(it->second);
+        break;
+      }
+    }
+  }
+  double u0 = fp[first].u, u1 = u0, v0 = fp[first].v, v1 = v0;
+  const double step2 = step * step;
+  const int64_t du = int64_t(1) << 42, dv = int64_t(1) << 21;
+  for (std::size_t head = 0; head < s.frontier.size(); ++head) {
+    const auto& p = near[std::size_t(s.frontier[head])];
+    u0 = std::min(u0, p.u), u1 = std::max(u1, p.u), v0 = std::min(v0, p.v), v1 = std::max(v1, p.v);
+    if (std::hypot(u1 - u0, v1 - v0) > extent) return false;
+    const int64_t k = connect_cell(p.u, p.v, p.z, step);
+    for (int64_t a = -1; a <= 1; ++a)
+      for (int64_t b = -1; b <= 1; ++b)
+        for (int64_t c = -1; c <= 1; ++c) {
+          const auto r = cell_range(k + a * du + b * dv + c);
+          for (auto it = r.first; it != r.second; ++it) {
+            const std::size_t j = std::size_t(it->second);
+            if (s.reached[j]) continue;
+            const double x = near[j].u - p.u, y = near[j].v - p.v, z = near[j].z - p.z;
+            if (x * x + y * y + z * z > step2) continue;
+            s.reached[j] = 1;
+            s.frontier.push_back(it->second);
+          }
+        }
+  }
+  return true;
+}
+}  // namespace detail
 
 /// For each detection: the points (any type with float x, y, z) inside its rotated BEV
 /// footprint (l x w at yaw); the windows [z_i, z_i + window_m] inside +-search_m of its z,
 /// tried from the most points down (ties: the window whose centre is nearest the network's z);
 /// the first that holds at least min_points and looks like a drone (max_extent_m, guard_ratio,
-/// ring_m)
+/// ring_m, connect_m)
 /// is the cluster: the box's z becomes the median z of its points and `layer` the anchor layer
 /// containing the new z (clamped to the layers). A detection without a cluster keeps its z, or
 /// is removed with drop_unsupported. Returns how many boxes moved (removed ones not counted).
@@ -104,13 +190,20 @@ int refine_altitude(std::vector<Detection>& dets, const Point* points, std::size
     const double hl = d.box.l / 2.0, hw = d.box.w / 2.0, z0 = d.box.z;
     const double reach = opt.search_m + opt.window_m + opt.guard_m;  // windows plus their guard shells
     const double ring_m = std::max(0.0, opt.ring_m);
+    // A component that spans at most max_extent_m stays within max_extent_m of the footprint.
+    const bool connect = opt.connect_m > 0 && opt.max_extent_m > 0;
+    const double margin = std::max(ring_m, connect ? opt.max_extent_m + opt.connect_m : 0.0);
+    const double z_margin = connect ? opt.max_extent_m + opt.connect_m : 0.0;
     fp.clear();
     ring.clear();
+    scratch.near.clear();
     for (std::size_t i = 0; i < n; ++i) {
       const double dx = double(points[i].x) - d.box.x, dy = double(points[i].y) - d.box.y;
       const double u = c * dx + s * dy, v = -s * dx + c * dy;  // in the box's frame
-      if (std::abs(u) > hl + ring_m || std::abs(v) > hw + ring_m) continue;
+      if (std::abs(u) > hl + margin || std::abs(v) > hw + margin) continue;
       const double pz = points[i].z;
+      if (connect && std::abs(pz - z0) <= reach + z_margin) scratch.near.push_back({pz, u, v});
+      if (std::abs(u) > hl + ring_m || std::abs(v) > hw + ring_m) continue;
       if (std::abs(pz - z0) > reach) continue;
       if (std::abs(u) > hl || std::abs(v) > hw)
         ring.push_back(pz);
@@ -135,6 +228,7 @@ int refine_altitude(std::vector<Detection>& dets, const Point* points, std::size
       return a.first < b.first;
     });
     const Window* cluster = nullptr;
+    bool cells_built = false;  // the connectivity grid, built at the first window that needs it
     for (const Window& w : windows) {
       const std::size_t count = w.last - w.first + 1;
       if (opt.max_extent_m > 0) {
@@ -160,6 +254,11 @@ int refine_altitude(std::vector<Detection>& dets, const Point* points, std::size
         const auto r0 = std::lower_bound(ring.begin(), ring.end(), fp[w.first].z - 0.1);
         const auto r1 = std::upper_bound(ring.begin(), ring.end(), fp[w.last].z + 0.1);
         if (double(r1 - r0) > opt.ring_ratio * double(count)) continue;
+      }
+      if (connect) {
+        if (!cells_built) detail::build_connect_cells(opt.connect_m, scratch);
+        cells_built = true;
+        if (!detail::connected_span_within(fp, w.first, w.last, opt.connect_m, opt.max_extent_m, scratch)) continue;
       }
       cluster = &w;
       break;
