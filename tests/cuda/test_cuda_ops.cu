@@ -10,6 +10,7 @@
 #include <cuda_runtime.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -401,10 +402,14 @@ TEMPLATE_TEST_CASE("dense im2col + cuBLAS matches the CPU im2col", "[cuda]", flo
 
 TEMPLATE_TEST_CASE("sparse concat matches the CPU", "[cuda]", float, __half) {
   scu::Context ctx;
-  const auto a = random_tensor(2, 20, 17, 5, 0.2), b = random_tensor(2, 20, 17, 8, 0.1),
-             c = random_tensor(2, 20, 17, 3, 0.3);
-  const auto ref = sc::sparse_concat<float>({&a, &b, &c});
+  // Channels 5 | 8 | 3: the element-wise gather; 8 | 16 | 24: 16-byte chunks for both types;
+  // 4 | 8 | 12: chunks for float only (a half chunk is 8 channels).
+  for (const auto& ch : std::vector<std::array<int, 3>>{{5, 8, 3}, {8, 16, 24}, {4, 8, 12}})
   for (auto count : {scu::SiteCount::host, scu::SiteCount::device}) {
+    INFO("channels " << ch[0] << ", " << ch[1] << ", " << ch[2] << "; count " << int(count));
+    const auto a = random_tensor(2, 20, 17, ch[0], 0.2), b = random_tensor(2, 20, 17, ch[1], 0.1),
+               c = random_tensor(2, 20, 17, ch[2], 0.3);
+    const auto ref = sc::sparse_concat<float>({&a, &b, &c});
     ctx.site_count = count;
     auto da = scu::to_device(ctx, convert<TestType>(a)), db = scu::to_device(ctx, convert<TestType>(b)),
          dc = scu::to_device(ctx, convert<TestType>(c));

@@ -1,7 +1,8 @@
 // Sparse concat on the GPU: feature maps of one grid joined along channels over the union of
 // their sites (a site missing from one input gets zeros in its channels), as
 // scatterconv::sparse_concat on the CPU. Sites: mask, scan, compaction; features: one gather
-// kernel through each input's site index, each output element written once.
+// kernel through each input's site index, each output element written once (16 bytes per
+// thread where the channels and buffers allow).
 #pragma once
 
 #include <algorithm>
@@ -43,6 +44,36 @@ __global__ void concat_gather_kernel(ConcatArgs<T> a, int64_t rows) {
   const int32_t r = a.index[i][(int64_t(s[0]) * a.height + s[1]) * a.width + s[2]];
   a.out[e] = r >= 0 ? a.features[i][int64_t(r) * a.channels[i] + (c - a.offset[i])]
                     : Num<T>::from_float(0.f);
+}
+
+// The same with 16 bytes per thread (8 halves or 4 floats), where every input's channels are a
+// multiple of that and the buffers 16-byte aligned: one index lookup per chunk instead of one
+// per element, and whole 16-byte loads and stores (the detector's concat: 3 x 128 channels).
+template <class T>
+__global__ void concat_gather_vec_kernel(ConcatArgs<T> a, int64_t rows) {
+  constexpr int V = int(16 / sizeof(T));
+  const int chunks = a.total / V;
+  const int64_t e = int64_t(blockIdx.x) * blockDim.x + threadIdx.x;
+  const int64_t row = e / chunks;
+  if (row >= rows || row >= *a.count) return;
+  const int c = int(e % chunks) * V;
+  int i = 0;
+  while (c >= a.offset[i + 1]) ++i;
+  const int32_t* s = a.coords + 3 * row;
+  const int32_t r = a.index[i][(int64_t(s[0]) * a.height + s[1]) * a.width + s[2]];
+  uint4 v = make_uint4(0, 0, 0, 0);  // the zero of float and of __half is all zero bits
+  if (r >= 0) v = *reinterpret_cast<const uint4*>(a.features[i] + int64_t(r) * a.channels[i] + (c - a.offset[i]));
+  *reinterpret_cast<uint4*>(a.out + row * a.total + c) = v;
+}
+
+template <class T>
+bool concat_vectorizable(const ConcatArgs<T>& a) {
+  constexpr int V = int(16 / sizeof(T));
+  const auto aligned = [](const void* p) { return reinterpret_cast<uintptr_t>(p) % 16 == 0; };
+  if (!aligned(a.out)) return false;
+  for (int i = 0; i < a.n; ++i)
+    if (a.channels[i] % V != 0 || !aligned(a.features[i])) return false;
+  return true;
 }
 
 }  // namespace detail
@@ -123,6 +154,12 @@ void sparse_concat_into(Context& ctx, const std::vector<const DeviceSparseTensor
   a.out = out.features.data();
   const int64_t rows = out.rows();
   if (rows == 0) return;
+  if (detail::concat_vectorizable(a)) {
+    detail::concat_gather_vec_kernel<T><<<detail::blocks_for(rows * (a.total / int(16 / sizeof(T)))),
+                                          detail::kThreads, 0, ctx.stream()>>>(a, rows);
+    SCATTERCONV_CUDA_CHECK_LAUNCH("concat_gather_vec_kernel");
+    return;
+  }
   detail::concat_gather_kernel<T><<<detail::blocks_for(rows * a.total), detail::kThreads, 0,
                                     ctx.stream()>>>(a, rows);
   SCATTERCONV_CUDA_CHECK_LAUNCH("concat_gather_kernel");
