@@ -3,6 +3,7 @@
 # build-evaluator/eval_data.tgz (docs/status.md): where the detector's GPU frame time goes.
 #
 #   bash scripts/device/profile_detector.sh [WEIGHTS]
+#   PROFILE_QUICK=1 bash scripts/device/profile_detector.sh   # steps 0 and 2 only (~3 min)
 #
 # 0. builds the benchmarks (run_all.sh build), test_cuda_ops and test_network_cuda, and runs
 #    them (the network's "[cuda]" cases; tests.log); then, in this order (each step under a
@@ -26,12 +27,19 @@ weights=${1:-models/ppdrone_drone.safetensors}
 OUT=${OUT:-/tmp/out}
 mkdir -p "$OUT"
 [ -f build-evaluator/eval_data.tgz ] || { echo "profile_detector.sh: carry build-evaluator/eval_data.tgz" >&2; exit 1; }
-OUT=/tmp/ra bash scripts/device/run_all.sh build > /tmp/ra_build.txt 2>&1
-tail -3 /tmp/ra_build.txt
+quick=${PROFILE_QUICK:-0}
 build=/tmp/cudabuild
-ninja -C $build -j16 test_network_cuda test_cuda_ops >> /tmp/ra/build.log 2>&1 || echo "profile_detector.sh: the tests did not build"
+if [ "$quick" = 1 ]; then  # configure, then only the tests and the detector's benchmark
+  OUT=/tmp/ra bash scripts/device/run_all.sh configure > /tmp/ra_build.txt 2>&1
+  ninja -C $build -j16 test_network_cuda test_cuda_ops bench_detector_cuda >> /tmp/ra/build.log 2>&1 \
+    || echo "profile_detector.sh: the tests or the benchmark did not build"
+else
+  OUT=/tmp/ra bash scripts/device/run_all.sh build > /tmp/ra_build.txt 2>&1
+  ninja -C $build -j16 test_network_cuda test_cuda_ops >> /tmp/ra/build.log 2>&1 || echo "profile_detector.sh: the tests did not build"
+fi
+tail -3 /tmp/ra_build.txt
 cp /tmp/ra/build.log "$OUT/" 2>/dev/null
-[ -x $build/bench_cuda/bench_conv_cuda ] || { echo "profile_detector.sh: build failed"; tail -30 /tmp/ra/build.log; exit 1; }
+[ -x $build/pointpillars_drone/detector/bench_detector_cuda ] || { echo "profile_detector.sh: build failed"; tail -30 /tmp/ra/build.log; exit 1; }
 export LD_LIBRARY_PATH=$(pwd)/.devdeps/lib/x86_64-linux-gnu:${LD_LIBRARY_PATH:-}
 # The CUDA tests first (they check what the timings below run): operators, then the network.
 timeout 120 $build/tests_cuda/test_cuda_ops > /tmp/ops.log 2>&1
@@ -108,6 +116,7 @@ profile() {  # TAG MODE
   fi
   python3 /tmp/kernels_md.py "$OUT" > "$OUT/kernels.md"
 }
+[ "$quick" = 1 ] && exit 0
 profile graph_fp16 "sparse graph/fp16"
 cat "$OUT/kernels.md"
 timeout 150 $build/bench_cuda/bench_conv_cuda \

@@ -1,10 +1,10 @@
 #!/usr/bin/env bash
 # Run on the device machine (the `run` tool), from the repository root, with .devdeps carried:
-#   bash scripts/device/run_all.sh [tests|bench|all|network|build] [benchmark filter]
+#   bash scripts/device/run_all.sh [tests|bench|all|network|build|configure] [benchmark filter]
 # Builds the CUDA tests and benchmarks (scripts/device/superbuild, sm_90), runs the tests, then
 # the benchmarks; logs go to $OUT (or /tmp/out), a short summary is printed last. `network`:
 # only the detector's CUDA network (test_network_cuda, bench_detector_cuda). `build`: only builds
-# the two benchmarks (for scripts that run them their own way).
+# the two benchmarks (for scripts that run them their own way); `configure`: only configures.
 # .devdeps needs nlohmann-json for the detector parts: bash scripts/device/devdeps_json.sh (here).
 # $OUT holds at most 8 files (what the device tool brings back): env.txt, build.log (configure
 # and build), tests.log, tests_pillarizer.log, bench.json, bench.log, network.log (the network
@@ -53,6 +53,7 @@ case "$what" in
   bench) targets="bench_conv_cuda bench_detector_cuda" ;;
   network) targets="test_network_cuda bench_detector_cuda" ;;
   build) targets="bench_conv_cuda bench_detector_cuda" ;;
+  configure) echo "configured $build"; exit 0 ;;
   *) targets="test_cuda_ops test_pillarizer_cuda test_network_cuda bench_conv_cuda bench_detector_cuda" ;;
 esac
 ninja -C $build -j 16 $targets >> "$OUT/build.log" 2>&1 || { grep -B2 -A10 error "$OUT/build.log" | head -60; exit 1; }
