@@ -86,56 +86,6 @@ __global__ void compact_sites_kernel(const int32_t* __restrict__ mask, int32_t* 
   }
 }
 
-// Grids of at most kSmallScanCells cells: the scan and the compaction in one kernel of one
-// block (finish_marks). At the detector's sizes (252 x 252 = 63,504 cells and less) CUB's scan
-// is an init kernel and a scan kernel, then the compaction a third: three launches of a few
-// microseconds each over an array that one multiprocessor reads in about as long. Each thread
-// takes a contiguous run of `per` cells (a multiple of 4: 16-byte loads), counts its marks,
-// one block-wide exclusive scan gives its first row, and a second pass writes the index and
-// the coords; the result is compact_sites_kernel's, bit for bit.
-constexpr int64_t kSmallScanCells = 65536;
-constexpr int kSmallScanThreads = 1024;
-
-template <int NT>
-__global__ void __launch_bounds__(NT)
-    scan_compact_small_kernel(const int32_t* __restrict__ mask, int32_t* __restrict__ index, int64_t cells,
-                              int height, int width, int64_t capacity, int32_t* __restrict__ coords,
-                              int32_t* __restrict__ count, int32_t* __restrict__ total,
-                              int32_t* __restrict__ overflow) {
-  using BlockScan = cub::BlockScan<int32_t, NT>;
-  __shared__ typename BlockScan::TempStorage scan_storage;
-  const int64_t per = ((cells + NT - 1) / NT + 3) / 4 * 4;
-  const int64_t k0 = int64_t(threadIdx.x) * per, k1 = k0 + per < cells ? k0 + per : cells;
-  int32_t n = 0;
-  int64_t k = k0;
-  for (; k + 4 <= k1; k += 4) {  // k0 is a multiple of 4: aligned 16-byte loads
-    const int4 m = *reinterpret_cast<const int4*>(mask + k);
-    n += m.x + m.y + m.z + m.w;
-  }
-  for (; k < k1; ++k) n += mask[k];
-  int32_t row = 0, all = 0;
-  BlockScan(scan_storage).ExclusiveSum(n, row, all);
-  const int64_t plane = int64_t(height) * width;
-  for (k = k0; k < k1; ++k) {
-    const int32_t m = mask[k];
-    if (m && row < capacity) {
-      index[k] = row;
-      const int64_t yx = k % plane;
-      coords[3 * int64_t(row)] = int32_t(k / plane);
-      coords[3 * int64_t(row) + 1] = int32_t(yx / width);
-      coords[3 * int64_t(row) + 2] = int32_t(yx % width);
-    } else {
-      index[k] = -1;
-    }
-    row += m;
-  }
-  if (threadIdx.x == 0) {
-    *count = int32_t(all < capacity ? all : capacity);
-    if (total) *total = all;
-    if (overflow && all > capacity) *overflow = 1;
-  }
-}
-
 // Most outputs one input site can reach along one axis (an upper bound used for capacities).
 inline int64_t axis_reach(int k, int s, int d, ConvDirection dir) {
   if (dir == ConvDirection::transposed || s == 1) return k;
@@ -256,16 +206,6 @@ int64_t finish_marks(Context& ctx, DeviceSiteIndex& index, DeviceSparseTensor<U>
   cudaStream_t s = ctx.stream();
   const bool host = ctx.site_count == SiteCount::host;
   if (host && !total) total = ctx.ws.site_total.data();
-  if (cells <= kSmallScanCells) {
-    scan_compact_small_kernel<kSmallScanThreads><<<1, kSmallScanThreads, 0, s>>>(
-        ctx.ws.mask.data(), index.grid.data(), cells, index.height, index.width, out.capacity,
-        out.coords.data(), out.count.data(), total, overflow);
-    SCATTERCONV_CUDA_CHECK_LAUNCH("scan_compact_small_kernel");
-    const int64_t n = host ? read_count(ctx, total) : -1;
-    out.num_sites = host ? std::min(n, out.capacity) : -1;
-    index.num_sites = out.num_sites;
-    return n;
-  }
   size_t tmp = 0;
   SCATTERCONV_CUDA_CHECK(cub::DeviceScan::ExclusiveSum(nullptr, tmp, ctx.ws.mask.data(),
                                                        index.grid.data(), int(cells), s));

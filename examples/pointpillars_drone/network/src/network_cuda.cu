@@ -46,50 +46,29 @@ struct CandidateRecord {
 };
 
 // ---- PFN --------------------------------------------------------------------------------------
-// Two passes. pfn_points_kernel: each (point, channel) of the frame's kept points (offsets[*count]
-// of them, on the device; a grid-stride loop over a fixed grid) computes relu(W' f + b) with the
-// CPU's operations in the CPU's order (explicit roundings) and takes the max into its pillar's
-// cell of max_bits (zeroed before) by atomicMax on the float's bits: for floats >= 0 the integer
-// order is the float order, and a max is exact in any order, so the result is bitwise the CPU's
-// Network::pfn (before the cast to half). A pillar's points no longer run one after the other in
-// one thread (a pillar near the sensor has up to 100). pfn_write_kernel: one thread per (pillar,
-// channel) writes the max as T: sparse, row p of the input map and its coords (0, iy, ix);
-// dense (dense_width > 0), the pillar's cell of the zero-filled B x H x W x C map.
-__global__ void pfn_points_kernel(const int32_t* __restrict__ offsets, const float* __restrict__ features,
-                                  const int32_t* __restrict__ count, const float* __restrict__ w,
-                                  const float* __restrict__ b, int channels, int nf, int32_t* __restrict__ max_bits) {
+// One thread per (pillar, channel): relu(W' f + b') maxed over the pillar's points, with the
+// CPU's operations in the CPU's order (explicit roundings: bitwise the CPU's float result).
+// Sparse: writes row p of the input map and its coords (0, iy, ix); dense (dense_width > 0):
+// writes the pillar's cell of the zero-filled B x H x W x C map.
+template <class T>
+__global__ void pfn_kernel(const int32_t* __restrict__ pillar_coords, const int32_t* __restrict__ offsets,
+                           const float* __restrict__ features, const int32_t* __restrict__ count, int64_t bound,
+                           const float* __restrict__ w, const float* __restrict__ b, int channels, int nf,
+                           T* __restrict__ out, int32_t* __restrict__ out_coords, int dense_width) {
   extern __shared__ float s_wb[];  // nf x C weights, then C biases
   for (int i = threadIdx.x; i < (nf + 1) * channels; i += blockDim.x) s_wb[i] = i < nf * channels ? w[i] : b[i - nf * channels];
   __syncthreads();
-  const int64_t pillars = *count;
-  if (pillars <= 0) return;
-  const int64_t pairs = int64_t(offsets[pillars]) * channels;
-  for (int64_t e = int64_t(blockIdx.x) * blockDim.x + threadIdx.x; e < pairs; e += int64_t(gridDim.x) * blockDim.x) {
-    const int64_t r = e / channels;
-    const int ch = int(e % channels);
-    int64_t lo = 0, hi = pillars - 1;  // the pillar of point r: the last p with offsets[p] <= r
-    while (lo < hi) {
-      const int64_t mid = (lo + hi + 1) / 2;
-      if (offsets[mid] <= r) lo = mid;
-      else hi = mid - 1;
-    }
-    const float* f = features + r * nf;
-    float acc = s_wb[nf * channels + ch];
-    for (int k = 0; k < nf; ++k) acc = __fadd_rn(acc, __fmul_rn(f[k], s_wb[k * channels + ch]));
-    // The CPU's max starts at 0 and takes acc only when o < acc: NaN and -0 never, so +0 stays.
-    if (acc > 0.f) atomicMax(max_bits + lo * channels + ch, __float_as_int(acc));
-  }
-}
-
-template <class T>
-__global__ void pfn_write_kernel(const int32_t* __restrict__ pillar_coords, const int32_t* __restrict__ count,
-                                 int64_t bound, const int32_t* __restrict__ max_bits, int channels,
-                                 T* __restrict__ out, int32_t* __restrict__ out_coords, int dense_width) {
   const int64_t e = int64_t(blockIdx.x) * blockDim.x + threadIdx.x;
   const int64_t p = e / channels;
   if (p >= bound || p >= *count) return;
   const int ch = int(e % channels);
-  const float o = __int_as_float(max_bits[e]);  // zero bits: +0
+  float o = 0.f;  // ReLU >= 0 and every pillar has a point: 0 is the max's identity
+  for (int32_t r = offsets[p]; r < offsets[p + 1]; ++r) {
+    const float* f = features + int64_t(r) * nf;
+    float acc = s_wb[nf * channels + ch];
+    for (int k = 0; k < nf; ++k) acc = __fadd_rn(acc, __fmul_rn(f[k], s_wb[k * channels + ch]));
+    o = o < acc ? acc : o;  // std::max(o, acc)
+  }
   const int iy = pillar_coords[2 * p], ix = pillar_coords[2 * p + 1];
   if (dense_width > 0) {
     out[(int64_t(iy) * dense_width + ix) * channels + ch] = scu::detail::Num<T>::from_float(o);
@@ -655,7 +634,6 @@ class NetworkGpu final : public NetworkGpuBase {
   void reserve_buffers() {
     const int64_t cap = pcfg_.max_pillars;
     pil_coords_.reserve(size_t(2 * cap));
-    pfn_max_.reserve(size_t(cap) * L_.pfn.out_channels);
     pil_offsets_.reserve(size_t(cap + 1));
     pt_features_.reserve(size_t(max_points()) * kPointFeatures);
     host_points_.reserve(1 << 16);
@@ -993,25 +971,13 @@ class NetworkGpu final : public NetworkGpuBase {
                                            cudaMemcpyDeviceToHost, s));
   }
 
-  // The PFN's two passes (pfn_points_kernel, pfn_write_kernel) on the staged pillars.
-  void pfn(const int32_t* count, T* out, int32_t* out_coords, int dense_width) {
-    cudaStream_t s = stream_;
-    const int C = L_.pfn.out_channels, nf = L_.pfn.in_features;
-    const int64_t cap = pcfg_.max_pillars;
-    SCATTERCONV_CUDA_CHECK(cudaMemsetAsync(pfn_max_.data(), 0, sizeof(int32_t) * size_t(cap * C), s));
-    // A fixed grid (the point count is on the device): four blocks per multiprocessor.
-    pfn_points_kernel<<<unsigned(4 * ctx_->sm_count()), kThreads, sizeof(float) * size_t(nf + 1) * C, s>>>(
-        pil_offsets_.data(), pt_features_.data(), count, pfn_w_.data(), pfn_b_.data(), C, nf, pfn_max_.data());
-    SCATTERCONV_CUDA_CHECK_LAUNCH("pfn_points_kernel");
-    pfn_write_kernel<T><<<blocks_for(cap * C), kThreads, 0, s>>>(pil_coords_.data(), count, cap, pfn_max_.data(), C,
-                                                                 out, out_coords, dense_width);
-    SCATTERCONV_CUDA_CHECK_LAUNCH("pfn_write_kernel");
-  }
-
   // Everything from the staged pillars to the candidates: what the graph holds.
   void forward() {
     scu::Context& ctx = *ctx_;
     cudaStream_t s = stream_;
+    const int C = L_.pfn.out_channels, nf = L_.pfn.in_features;
+    const size_t pfn_smem = sizeof(float) * size_t(nf + 1) * C;
+    const int64_t cap = pcfg_.max_pillars;
     const T* head_in = nullptr;
     int64_t head_rows = 0;
     const int32_t* head_count = nullptr;
@@ -1019,7 +985,10 @@ class NetworkGpu final : public NetworkGpuBase {
     SCATTERCONV_CUDA_CHECK(cudaMemsetAsync(frame_counts_.data() + kOverflow, 0, sizeof(int32_t), s));
     if (dense()) {
       SCATTERCONV_CUDA_CHECK(cudaMemsetAsync(dense_in_.data.data(), 0, sizeof(T) * size_t(dense_in_.size()), s));
-      pfn(dense_pillars_.data(), dense_in_.data.data(), nullptr, L_.input_width);
+      pfn_kernel<T><<<blocks_for(cap * C), kThreads, pfn_smem, s>>>(
+          pil_coords_.data(), pil_offsets_.data(), pt_features_.data(), dense_pillars_.data(), cap, pfn_w_.data(),
+          pfn_b_.data(), C, nf, dense_in_.data.data(), nullptr, L_.input_width);
+      SCATTERCONV_CUDA_CHECK_LAUNCH("pfn_kernel");
       const scu::DeviceDenseTensor<T>* in = &dense_in_;
       scu::DeviceDenseTensor<T>* bufs[2] = {&dense_a_, &dense_b_};
       int which = 0, offset = 0;
@@ -1048,7 +1017,10 @@ class NetworkGpu final : public NetworkGpuBase {
       head_rows = dense_cat_.pixels();
       head_count = dense_count_.data();
     } else {
-      pfn(input_.count.data(), input_.features.data(), input_.coords.data(), 0);
+      pfn_kernel<T><<<blocks_for(cap * C), kThreads, pfn_smem, s>>>(
+          pil_coords_.data(), pil_offsets_.data(), pt_features_.data(), input_.count.data(), cap, pfn_w_.data(),
+          pfn_b_.data(), C, nf, input_.features.data(), input_.coords.data(), 0);
+      SCATTERCONV_CUDA_CHECK_LAUNCH("pfn_kernel");
       const Tensor* in = &input_;
       Tensor* bufs[2] = {&a_, &b_};
       int which = 0, site = 0;
@@ -1277,7 +1249,6 @@ class NetworkGpu final : public NetworkGpuBase {
   bool full_head_ = true;
   // staged input (fixed addresses)
   scu::DeviceBuffer<int32_t> pil_coords_, pil_offsets_;
-  scu::DeviceBuffer<int32_t> pfn_max_;  // the PFN's per (pillar, channel) max, as float bits
   scu::DeviceBuffer<float> pt_features_;
   scu::PinnedBuffer<float4> host_points_;
   scu::DeviceBuffer<float4> dev_points_;
