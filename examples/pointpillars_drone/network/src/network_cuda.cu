@@ -140,7 +140,7 @@ __global__ void candidate_compact_kernel(const float* __restrict__ head, int ld,
 // The split head's second half: the 7 box and 2 direction outputs of each candidate alone,
 // one warp per candidate (a dot product of its input row with 9 weight rows), fp32
 // accumulation of the stored T inputs as the GEMM does. With a trained model the candidates are
-// a handful per frame, so this replaces 9/10 of the head's GEMM (docs/network.md, "The head").
+// a handful per frame, so this replaces 9/10 of the head's GEMM (docs/network.md, "What runs where").
 // w: per anchor its 9 output rows of K weights ([A][9][K], stored as T like the GEMM's); bias:
 // the whole head's.
 template <class T>
