@@ -79,6 +79,7 @@ struct AltitudeRefineOptions {
 struct AltitudeRefineScratch {
   struct FootprintPoint {
     double z, u, v;
+    int32_t near = -1;  // its index in `near` (the connectivity test's points), -1 when off
   };
   struct Window {
     std::size_t first, last;
@@ -112,8 +113,9 @@ inline void build_connect_cells(double step, AltitudeRefineScratch& s) {
 }
 
 // Whether the returns connected to fp[first..last] (steps <= step, in 3D, through s.near, which
-// holds fp's points too, with s.cells built) span at most extent in (u, v). Breadth-first: each
-// point is looked at once, and the search stops as soon as the span passes extent.
+// holds fp's points too: FootprintPoint::near; with s.cells built) span at most extent in (u, v).
+// Breadth-first: each point is looked at once, and the search stops as soon as the span passes
+// extent.
 inline bool connected_span_within(const std::vector<AltitudeRefineScratch::FootprintPoint>& fp, std::size_t first,
                                   std::size_t last, double step, double extent, AltitudeRefineScratch& s) {
   const auto& near = s.near;
@@ -125,17 +127,9 @@ inline bool connected_span_within(const std::vector<AltitudeRefineScratch::Footp
   };
   s.reached.assign(near.size(), 0);
   s.frontier.clear();
-  // Seeds: the near points that are the window's (near holds them with the same coordinates).
-  for (std::size_t i = first; i <= last; ++i) {
-    const auto r = cell_range(connect_cell(fp[i].u, fp[i].v, fp[i].z, step));
-    for (auto it = r.first; it != r.second; ++it) {
-      const std::size_t j = std::size_t(it->second);
-      if (!s.reached[j] && near[j].u == fp[i].u && near[j].v == fp[i].v && near[j].z == fp[i].z) {
-        s.reached[j] = 1;
-        s.frontier.push_back(it->second);
-        break;
-      }
-    }
+  for (std::size_t i = first; i <= last; ++i) {  // the seeds: the window's own points
+    s.reached[std::size_t(fp[i].near)] = 1;
+    s.frontier.push_back(fp[i].near);
   }
   double u0 = fp[first].u, u1 = u0, v0 = fp[first].v, v1 = v0;
   const double step2 = step * step;
@@ -208,7 +202,7 @@ int refine_altitude(std::vector<Detection>& dets, const Point* points, std::size
       if (std::abs(u) > hl || std::abs(v) > hw)
         ring.push_back(pz);
       else
-        fp.push_back({pz, u, v});
+        fp.push_back({pz, u, v, connect ? int32_t(scratch.near.size()) - 1 : -1});
     }
     std::sort(fp.begin(), fp.end(), [](const FootprintPoint& a, const FootprintPoint& b) { return a.z < b.z; });
     std::sort(ring.begin(), ring.end());
