@@ -13,7 +13,7 @@
 #include <cuda_fp16.h>
 #include <mma.h>
 
-#include <algorithm>
+#include <cstddef>
 #include <cstdint>
 #include <stdexcept>
 #include <string>
@@ -220,6 +220,15 @@ __global__ void __launch_bounds__((BM / TM) * (BN / TN))
 }
 
 // ---- __half: WMMA 16x16x16, WM x WN warps of FM x FN fragments, fp32 accumulators ----------
+// The half kernel's static shared memory for a BM x BN tile at BK channels per step: two stages
+// of A (BM x BK) and B (BK x BN) halves, rows padded by 8; the fp32 epilogue tile (BM x BN,
+// rows padded by 4) reuses them. One formula for the kernel and the host's choice of BK.
+__host__ __device__ constexpr size_t tiled_f16_static_smem(int bm, int bn, int bk) {
+  return 2 * (size_t(bm) * (bk + 8) + size_t(bk) * (bn + 8)) * 2 > size_t(bm) * (bn + 4) * 4
+             ? 2 * (size_t(bm) * (bk + 8) + size_t(bk) * (bn + 8)) * 2
+             : size_t(bm) * (bn + 4) * 4;
+}
+
 // BK input channels per step (32 or 64). A block walks (active tap, k-chunk) steps one after
 // the other, each a global load and a few MMAs: at the paper's sparsity the kernel is bound by
 // that chain's latency, not by the tensor cores, so 64 channels per step (half the steps, twice
@@ -234,8 +243,7 @@ __global__ void __launch_bounds__(WM * WN * 32) tiled_conv_f16_kernel(TiledArgs<
   extern __shared__ int32_t s_dyn[];
   // Two stages of A (BM x BK) and B (BK x BN); the fp32 tile Cs of the epilogue reuses them.
   constexpr int STAGE = BM * LDA + BK * LDB;
-  constexpr int AB_BYTES = 2 * STAGE * 2, C_BYTES = BM * LDC * 4;
-  __shared__ __align__(128) unsigned char s_raw[AB_BYTES > C_BYTES ? AB_BYTES : C_BYTES];
+  __shared__ __align__(128) unsigned char s_raw[tiled_f16_static_smem(BM, BN, BK)];
   __half* const s_ab = reinterpret_cast<__half*>(s_raw);
   float* const Cs = reinterpret_cast<float*>(s_raw);
   const int row0 = blockIdx.x * BM, n0 = blockIdx.y * BN;
@@ -476,9 +484,7 @@ inline void tiled_conv(Context& ctx, const TiledArgs<__half>& a, int64_t out_row
   const size_t smem = prologue_smem(taps, bm);
   // 64 channels per step only where the kernel's static stages plus the prologue fit 48 KiB
   // (taps <= 47 at the largest tile): else 32, also when 64 was asked for (a speed choice only).
-  const size_t stage64 = size_t(bm) * (64 + 8) + size_t(64) * (bn + 8);
-  const size_t static64 = std::max(2 * stage64 * sizeof(__half), size_t(bm) * (bn + 4) * sizeof(float));
-  const bool fits64 = static64 + smem <= 48 * 1024;
+  const bool fits64 = tiled_f16_static_smem(bm, bn, 64) + smem <= 48 * 1024;
   const int bk = fits64 && (k_chunk == 64 || (k_chunk == 0 && a.cin >= 64)) ? 64 : 32;
   if (bk == 64) tiled_conv_f16<64>(a, tall, bn, grid, smem, ctx.stream());
   else tiled_conv_f16<32>(a, tall, bn, grid, smem, ctx.stream());
