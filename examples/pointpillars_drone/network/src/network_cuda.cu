@@ -127,12 +127,9 @@ __global__ void candidate_compact_kernel(const float* __restrict__ head, int ld,
   r.row = int32_t(row);
   r.cls = h[a] + bias[a];
   const int box0 = anchors + 7 * a, dir0 = anchors + 7 * anchors + 2 * a;
-  if (with_box_dir) {
+  if (with_box_dir) {  // else candidate_box_dir_kernel writes them
     for (int k = 0; k < 7; ++k) r.box[k] = h[box0 + k] + bias[box0 + k];
     for (int d = 0; d < 2; ++d) r.dir[d] = h[dir0 + d] + bias[dir0 + d];
-  } else {  // candidate_box_dir_kernel fills them
-    for (int k = 0; k < 7; ++k) r.box[k] = 0.f;
-    for (int d = 0; d < 2; ++d) r.dir[d] = 0.f;
   }
   out[at] = r;
 }
@@ -497,7 +494,9 @@ class NetworkGpu final : public NetworkGpuBase {
   // Head output row stride: the channels padded to a multiple of 8 (16-byte half rows), which
   // cuBLAS' tensor-core kernels want; the padding columns have zero weights and are never read.
   int head_ld() const { return (L_.head.out_channels + 7) / 8 * 8; }
-  int cls_ld() const { return (anchors() + 7) / 8 * 8; }  // the split head's cls GEMM, padded alike
+  // The split head's cls GEMM: the first A output channels, padded alike (the padding columns
+  // are box outputs of anchor 0, computed and never read).
+  int cls_ld() const { return (anchors() + 7) / 8 * 8; }
 
   void release() noexcept {
     if (graph_exec_) cudaGraphExecDestroy(graph_exec_);
@@ -583,17 +582,16 @@ class NetworkGpu final : public NetworkGpuBase {
                   hw.data() + size_t(i) * head_ld());
     upload(hw, head_w_);                 // the 1x1 conv's HWIO: K x (A + 7A + 2A), padded
     upload_f32(L_.head.bias, head_b_);  // added in float when the outputs are read
-    // The split head (candidates only): the cls columns as a K x cls_ld GEMM operand, and the
-    // box and dir columns regrouped per anchor ([A][9][K]) for candidate_box_dir_kernel.
+    // The split head (candidates only): its cls GEMM reads head_w_'s first cls_ld columns; the
+    // box and dir columns regrouped per anchor ([A][9][K]) for candidate_box_dir_kernel, whose
+    // warps read a weight row each (coalesced; head_w_'s columns are ld apart).
     const int K = L_.head.in_channels, O = L_.head.out_channels, A = anchors();
-    std::vector<float> cw(size_t(K) * cls_ld(), 0.0f), bd(size_t(A) * 9 * K);
-    for (int i = 0; i < K; ++i) std::copy_n(L_.head.weight.data() + size_t(i) * O, A, cw.data() + size_t(i) * cls_ld());
+    std::vector<float> bd(size_t(A) * 9 * K);
     for (int an = 0; an < A; ++an)
       for (int j = 0; j < 9; ++j) {
         const int col = j < 7 ? A + 7 * an + j : A + 7 * A + 2 * an + (j - 7);
         for (int i = 0; i < K; ++i) bd[(size_t(an) * 9 + j) * K + i] = L_.head.weight[size_t(i) * O + col];
       }
-    upload(cw, cls_w_);
     upload(bd, box_dir_w_);
   }
 
@@ -1089,8 +1087,7 @@ class NetworkGpu final : public NetworkGpuBase {
       if (head_rows > INT32_MAX) throw std::invalid_argument("CudaNetwork: head rows exceed int");
       const float alpha = 1.f, beta = 0.f;
       SCATTERCONV_CUBLAS_CHECK(cublasGemmEx(ctx.cublas(), CUBLAS_OP_N, CUBLAS_OP_N, ld, int(head_rows), k, &alpha,
-                                            full_head_ ? head_w_.data() : cls_w_.data(),
-                                            scu::detail::Num<T>::cuda_type, ld, head_in,
+                                            head_w_.data(), scu::detail::Num<T>::cuda_type, head_ld(), head_in,
                                             scu::detail::Num<T>::cuda_type, k, &beta, head_out_.data(), CUDA_R_32F,
                                             ld, CUBLAS_COMPUTE_32F, CUBLAS_GEMM_DEFAULT));
     }
@@ -1243,7 +1240,7 @@ class NetworkGpu final : public NetworkGpuBase {
   scu::DeviceBuffer<float> pfn_w_, pfn_b_, head_b_;
   std::vector<std::vector<Layer>> blocks_;
   std::vector<Layer> ups_w_;
-  scu::DeviceBuffer<T> head_w_, cls_w_, box_dir_w_;
+  scu::DeviceBuffer<T> head_w_, box_dir_w_;
   // The head the graphs are (or will be) captured with: the whole 1x1 conv (run() with full
   // outputs) or the split head (cls GEMM, candidates, their box and dir alone).
   bool full_head_ = true;
