@@ -184,16 +184,15 @@ int main(int argc, char** argv) {
                           {"sparse graph, bound capacities", Precision::fp32, sparse, true, in_graph, false},
                           {"sparse eager", Precision::fp32, sparse, false, in_graph, true},
                           {"dense graph", Precision::fp32, dense, true, in_graph, true}};
+    const auto key = [](const Mode& m) { return std::string(m.name) + "/" + precision_name(m.precision); };
     for (const std::string& want : only) {
       bool known = false;
-      for (const Mode& m : modes) known |= want == std::string(m.name) + "/" + precision_name(m.precision);
+      for (const Mode& m : modes) known |= want == key(m);
       if (!known) usage("--mode " + want + " is not a mode of this benchmark (NAME/PREC, e.g. 'sparse eager/fp16')");
     }
     std::vector<std::string> rows;
     for (const Mode& m : modes) {
-      if (!only.empty() && std::find(only.begin(), only.end(), std::string(m.name) + "/" + precision_name(m.precision)) ==
-                               only.end())
-        continue;
+      if (!only.empty() && std::find(only.begin(), only.end(), key(m)) == only.end()) continue;
       CudaNetworkOptions o;
       o.precision = m.precision;
       o.backbone = m.backbone;
