@@ -211,12 +211,13 @@ const char* type_name() {
 // ---- per-operator cases: the paper's setting ------------------------------------------------
 template <class T>
 void bench_op(benchmark::State& state, std::string op, int channels, scu::Algo algo, bool pipeline,
-              int k_chunk = 0) {
+              int k_chunk = 0, int stages = 0) {
   const bool half = std::is_same<T, __half>::value;
   scu::Context ctx(g_stream);
   ctx.algo = algo;
   ctx.tiled_pipeline = pipeline;
   ctx.tiled_k_chunk = k_chunk;
+  ctx.tiled_stages = stages;
   ctx.site_count = scu::SiteCount::device;
   const auto host = scene(channels, false);
   auto in = scu::to_device(ctx, convert_tensor<T>(host));
@@ -250,7 +251,7 @@ void bench_op(benchmark::State& state, std::string op, int channels, scu::Algo a
   state.counters["pairs"] = double(pairs);
   report(state,
          op + " " + std::to_string(channels) + "ch " + type_name<T>() + " " +
-             (algo == scu::Algo::tiled       ? (k_chunk == 32 ? "tiled-k32" : pipeline ? "tiled" : "tiled-1stage")
+             (algo == scu::Algo::tiled       ? (k_chunk == 32 ? "tiled-k32" : stages == 2 ? "tiled-2stage" : pipeline ? "tiled" : "tiled-1stage")
               : algo == scu::Algo::gather_gemm ? "gather_gemm"
               : algo == scu::Algo::automatic   ? "automatic"
                                                : "gemm_scatter"),
@@ -763,6 +764,11 @@ void register_all() {
         [=](benchmark::State& s) { bench_op<__half>(s, "submanifold", c, scu::Algo::tiled, true, 32); });
     reg("sparse/fp16/tiled-k32/" + cs,
         [=](benchmark::State& s) { bench_op<__half>(s, "sparse", c, scu::Algo::tiled, true, 32); });
+    // fp16 tiles with 2 shared stages (loads one step ahead; the tiled rows take 3 where they fit).
+    reg("submanifold/fp16/tiled-2stage/" + cs,
+        [=](benchmark::State& s) { bench_op<__half>(s, "submanifold", c, scu::Algo::tiled, true, 0, 2); });
+    reg("sparse/fp16/tiled-2stage/" + cs,
+        [=](benchmark::State& s) { bench_op<__half>(s, "sparse", c, scu::Algo::tiled, true, 0, 2); });
     reg("im2col/fp32/" + cs, [=](benchmark::State& s) { bench_im2col<float>(s, c); });
     reg("im2col/fp16/" + cs, [=](benchmark::State& s) { bench_im2col<__half>(s, c); });
 #if defined(SCATTERCONV_BENCH_CUDNN)

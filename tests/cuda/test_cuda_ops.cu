@@ -242,17 +242,19 @@ void compare_op(scu::Context& ctx, Op op, SparseTensor<float> in, int cout, cons
   const DeviceArray<T> dw(w), db(bias);
   auto din = scu::to_device(ctx, convert<T>(in));
   const bool half = std::is_same<T, __half>::value;
-  for (int variant = 0; variant < (half ? 7 : 5); ++variant)
+  for (int variant = 0; variant < (half ? 9 : 5); ++variant)
     for (auto count : {scu::SiteCount::host, scu::SiteCount::device}) {
-      // 0: gemm_scatter, 1: tiled (double-buffered), 2: tiled single-stage, 3: gather_gemm,
-      // 4: automatic; __half only: 5, 6: tiled double-buffered and single-stage with 64 input
-      // channels per step (automatic takes 64 only from 64 input channels on)
+      // 0: gemm_scatter, 1: tiled (pipelined), 2: tiled single-stage, 3: gather_gemm,
+      // 4: automatic; __half only: 5, 6: tiled pipelined and single-stage with 64 input
+      // channels per step (automatic takes 64 only from 64 input channels on); 7, 8: pipelined
+      // with 2 shared stages (1, 5 take 3 where they fit), 32 and 64 channels per step
       const auto algo = variant == 0   ? scu::Algo::gemm_scatter
                         : variant == 3 ? scu::Algo::gather_gemm
                         : variant == 4 ? scu::Algo::automatic
                                        : scu::Algo::tiled;
       ctx.tiled_pipeline = variant != 2 && variant != 6;
-      ctx.tiled_k_chunk = variant >= 5 ? 64 : 0;
+      ctx.tiled_k_chunk = variant == 5 || variant == 6 || variant == 8 ? 64 : variant == 7 ? 32 : 0;
+      ctx.tiled_stages = variant >= 7 ? 2 : 0;
       INFO(op_name(op) << " variant " << variant << " count " << int(count) << " cin " << in.channels
                        << " cout " << cout << " k " << p.kernel[0] << "x" << p.kernel[1] << " s "
                        << p.stride[0] << "," << p.stride[1] << " p " << p.padding[0] << ","
@@ -271,6 +273,7 @@ void compare_op(scu::Context& ctx, Op op, SparseTensor<float> in, int cout, cons
   ctx.site_count = scu::SiteCount::host;
   ctx.tiled_pipeline = true;
   ctx.tiled_k_chunk = 0;
+  ctx.tiled_stages = 0;
 }
 
 template <class T>
@@ -323,6 +326,50 @@ TEMPLATE_TEST_CASE("cuda operators on the paper's 504 x 504 grid with 5,124 site
   compare_op<TestType>(ctx, Op::submanifold, in, 64, sub, true, true);
   compare_op<TestType>(ctx, Op::sparse, in, 128, down, true, true);
   compare_op<TestType>(ctx, Op::transposed, in, 64, up, true, false);
+}
+
+// The site pass is one scan + compaction kernel with a look-back over the tiles before each
+// (sites.cuh): grids of one tile to several hundred (a warp reads 32 predecessors at a time),
+// cell counts off the tile size, tiles empty, sparse and full. A 1x1 sparse conv's output sites
+// are its input's, found by that pass; a 3x3 stride-2 one dilates them.
+TEST_CASE("the site pass matches the CPU from one tile to hundreds", "[cuda]") {
+  scu::Context ctx;
+  Conv2dParams one;
+  one.kernel = {1, 1};
+  one.padding = {0, 0};
+  Conv2dParams down;
+  down.padding = {1, 1};
+  down.stride = {2, 2};
+  struct Grid { int batch, h, w; double density; };
+  for (const Grid& g : {Grid{1, 7, 9, 0.5}, Grid{1, 64, 32, 1.0}, Grid{1, 64, 33, 1.0}, Grid{2, 300, 301, 0.01},
+                        Grid{1, 700, 700, 0.002}, Grid{1, 257, 256, 0.9}, Grid{3, 200, 190, 0.0005}}) {
+    INFO("grid " << g.batch << " x " << g.h << " x " << g.w << " density " << g.density << " ("
+                 << (int64_t(g.batch) * g.h * g.w + 2047) / 2048 << " tiles of 2,048 cells)");
+    const auto in = random_tensor(g.batch, g.h, g.w, 8, g.density);
+    compare_op<float>(ctx, Op::sparse, in, 8, one, true, false);
+    compare_op<float>(ctx, Op::sparse, in, 8, down, true, true);
+  }
+}
+
+// One-to-one scatters (1x1 kernels, transposed kernel == stride): in __half the tiled and
+// automatic variants take the one-to-one kernel (one_to_one.cuh), whose tile is 64, 32 or 16
+// product columns (the widest dividing cout) and 32 or 64 input channels per step.
+TEMPLATE_TEST_CASE("one-to-one scatters match the CPU", "[cuda]", float, __half) {
+  scu::Context ctx;
+  struct Case { int cin, cout, k, stride; bool transposed; };
+  for (const Case& c : {Case{64, 128, 2, 2, true}, Case{128, 128, 4, 4, true}, Case{8, 16, 1, 1, true},
+                        Case{24, 48, 3, 3, true}, Case{256, 96, 2, 2, true}, Case{72, 64, 1, 1, false},
+                        Case{16, 32, 1, 2, false}}) {
+    Conv2dParams p;
+    p.kernel = {c.k, c.k};
+    p.stride = {c.stride, c.stride};
+    p.padding = {0, 0};
+    INFO("cin " << c.cin << " cout " << c.cout << " kernel " << c.k << " stride " << c.stride
+                << (c.transposed ? " transposed" : " sparse"));
+    const auto in = random_tensor(2, 37, 45, c.cin, 0.2);
+    compare_op<TestType>(ctx, c.transposed ? Op::transposed : Op::sparse, in, c.cout, p, true, true);
+    if (c.k == 1 && c.stride == 1) compare_op<TestType>(ctx, Op::submanifold, in, c.cout, p, true, false);
+  }
 }
 
 TEMPLATE_TEST_CASE("cuda operators on empty input", "[cuda]", float, __half) {

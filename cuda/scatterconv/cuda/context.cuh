@@ -109,10 +109,13 @@ class Context {
   SiteCount site_count = SiteCount::host;
   bool allow_tf32 = false;       // float GEMMs of gemm_scatter and the dense baseline on TF32
   bool validate_inputs = false;  // copy each device input's coords to the host and check them
-  bool tiled_pipeline = true;    // tiled: double-buffered loads (false: the single-stage kernel)
+  bool tiled_pipeline = true;    // tiled: pipelined loads (false: the single-stage kernel)
   // tiled __half: input channels per step, 32 or 64 (0: 64 from 64 input channels on; 64 falls
   // back to 32 where its shared memory with a large kernel's prologue would pass 48 KiB)
   int tiled_k_chunk = 0;
+  // tiled __half, pipelined: shared stages, 2 (loads one step ahead) or 3 (two steps ahead);
+  // 0: 3 where they fit 48 KiB with the prologue, else 2
+  int tiled_stages = 0;
 
   detail::Workspace ws;  // scratch memory; public for the library's own headers
 

@@ -16,6 +16,7 @@
 #include "scatterconv/cuda/gather_gemm.cuh"
 #include "scatterconv/cuda/gemm_scatter.cuh"
 #include "scatterconv/cuda/numeric.cuh"
+#include "scatterconv/cuda/one_to_one.cuh"
 #include "scatterconv/cuda/sites.cuh"
 #include "scatterconv/cuda/tensor.cuh"
 #include "scatterconv/cuda/tiled.cuh"
@@ -74,17 +75,22 @@ void check_device_args(Context& ctx, const char* op, const DeviceSparseTensor<T>
   if (ctx.validate_inputs) validate_on_host(ctx, in, op);
 }
 
-// How a layer's products are computed (Context::algo resolved for one layer).
-enum class Path { tiled, gather_gemm, gemm_scatter };
+// How a layer's products are computed (Context::algo resolved for one layer). one_to_one: the
+// tiled path of a one-to-one scatter in __half (one_to_one.cuh).
+enum class Path { tiled, gather_gemm, gemm_scatter, one_to_one };
 
 // Algo::automatic, from the measurements in docs/cuda.md (H200 run 1, H100 run 3): the one-to-one
-// scatters (1x1 kernels, transposed kernel == stride) are a GEMM and a store, which gemm_scatter
-// does with no atomics; fp32 FFMA tiles win only at small channel counts (cuBLAS' fp32 GEMM beats
+// scatters (1x1 kernels, transposed kernel == stride) are a GEMM and a store, which the
+// one-to-one kernel does in __half (Algo::tiled too) and gemm_scatter in float; fp32 FFMA tiles win only at small channel counts (cuBLAS' fp32 GEMM beats
 // them from 64 x 64 submanifold and 32 x 32 sparse on); fp16 tensor-core tiles win below 256 x 256.
 template <class T>
 Path choose_path(const Context& ctx, const TapGeometry& g, int cin, int cout, bool submanifold) {
   if (ctx.algo == Algo::gemm_scatter) return Path::gemm_scatter;
   if (ctx.algo == Algo::gather_gemm) return Path::gather_gemm;
+  // A one-to-one scatter (1x1, transposed kernel == stride) in __half: one GEMM-and-store kernel
+  // on tensor cores (the tiled kernel would walk each tile's taps, most rows empty in each).
+  if (std::is_same<T, __half>::value && scatter_is_one_to_one(g) && one_to_one_f16_applies(ctx, g, cin, cout))
+    return Path::one_to_one;
   const bool ok = tiled_supported(ctx, g.taps(), std::is_same<T, __half>::value);
   if (!ok) return Path::gemm_scatter;  // documented: falls back where the tiled kernels do not apply
   if (ctx.algo == Algo::tiled) return Path::tiled;
@@ -155,6 +161,9 @@ void conv_products(Context& ctx, const DeviceSparseTensor<T>& in, const T* weigh
     tiled_conv(ctx, a, out_rows);
     return;
   }
+  // one_to_one: misaligned buffers (a caller's own pointers) take gemm_scatter.
+  if (path == Path::one_to_one && !one_to_one_aligned(in.features.data(), weight, out.features.data()))
+    path = Path::gemm_scatter;
   if (copy_from_input) {
     cudaStream_t s = ctx.stream();
     if (in.rows() > 0)
@@ -163,6 +172,14 @@ void conv_products(Context& ctx, const DeviceSparseTensor<T>& in, const T* weigh
                                              cudaMemcpyDeviceToDevice, s));
     SCATTERCONV_CUDA_CHECK(cudaMemcpyAsync(out.count.data(), in.count.data(), sizeof(int32_t),
                                            cudaMemcpyDeviceToDevice, s));
+  }
+  if (path == Path::one_to_one) {
+    if constexpr (std::is_same<T, __half>::value) {
+      const OneToOneArgs a{in.features.data(), in.channels, in.coords.data(), in.count.data(), g,
+                           out_index.grid.data(), weight, bias, cout, relu, out.features.data()};
+      one_to_one_f16(ctx, a, in.rows());
+    }
+    return;
   }
   if (path == Path::gather_gemm) {
     gather_gemm_conv(ctx, in.features.data(), in.channels, *in_index, out.coords.data(),
@@ -192,7 +209,7 @@ void sparse_like_conv(Context& ctx, const char* op, const DeviceSparseTensor<T>&
   if (opt.input_index == &out_index) fail(op, "output_index must not be the input_index");
   const Path path = choose_path<T>(ctx, g, in.channels, cout, false);
   const DeviceSiteIndex* in_index =
-      path != Path::gemm_scatter ? &input_index_for(ctx, in, opt, op) : nullptr;
+      path == Path::tiled || path == Path::gather_gemm ? &input_index_for(ctx, in, opt, op) : nullptr;
   const int64_t sites = reached_sites(ctx, in, g, out, out_index, opt.overflow, opt.needed_sites);
   check_fits(op, sites, out.capacity, opt.max_output_sites, opt.overflow);
   conv_products(ctx, in, weight, bias, cout, g, out_index, in_index, path, out, opt.relu, false);

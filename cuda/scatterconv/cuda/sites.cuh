@@ -2,13 +2,15 @@
 // transposed convolution (0/1 mask over the output grid, exclusive scan, compaction), exactly
 // what the CPU's SiteIndex::mark / finish_marking compute, in the same raster order.
 //
-// The scan is CUB's DeviceScan::ExclusiveSum, the routine thrust::exclusive_scan runs on the
-// GPU, called directly: with its scratch from the Context it neither allocates nor synchronises
-// the stream (thrust::cuda::par.on(stream) does both, and par_nosync is newer than CUDA 11.4),
-// so it can be captured into a CUDA graph.
+// The scan and the compaction are one kernel, a single-pass scan with decoupled look-back: each
+// block scans its tile of the mask, publishes the tile's sum, learns the sum of all tiles before
+// it from their published sums and prefixes, and compacts its tile at once. (It was CUB's
+// DeviceScan, an init and a scan kernel, and then a compaction kernel: three launches a pass,
+// each a few microseconds of a frame whose passes are all small.) Nothing allocates or
+// synchronises the stream, so a pass can be captured into a CUDA graph.
 #pragma once
 
-#include <cub/cub.cuh>
+#include <cub/block/block_scan.cuh>
 
 #include <algorithm>
 #include <climits>
@@ -57,32 +59,95 @@ __global__ void mark_reached_kernel(const int32_t* __restrict__ coords,
     mask[(int64_t(c[0]) * g.out_height + oy) * g.out_width + ox] = 1;
 }
 
-// index holds the exclusive scan of mask; turns it into rows (-1 where inactive), writes the
-// active sites' coords and the count. Only the first `capacity` sites (raster order) fit the
-// output: the others get -1 in the index and no coords, the count is clamped to the capacity
-// and *overflow is set, so that no later kernel indexes past the output's buffers and the
-// caller learns the output is incomplete. total (optional) receives the unclamped count.
+// The fused scan + compaction over `cells` mask entries, kScanThreads x kScanItems cells a
+// tile, one block a tile. Each cell becomes its row (the exclusive scan of the mask) or -1 in
+// index, and each active cell's coords are written. Only the first `capacity` sites (raster
+// order) fit the output: the others get -1 in the index and no coords, the count is clamped to
+// the capacity and *overflow is set, so that no later kernel indexes past the output's buffers
+// and the caller learns the output is incomplete. total (optional) receives the unclamped count.
+//
+// Look-back: status[t] holds flag << 32 | value, flag 1 = value is tile t's sum, 2 = the sum of
+// tiles 0..t; 0 = not yet published (status is zeroed with the mask: begin_marks). One warp
+// reads 32 predecessors at a time, waits while any of them is unpublished, and adds the sums up
+// to the nearest inclusive prefix. A tile waits only on tiles before it, which the GPU started
+// no later than it: no deadlock.
+constexpr int kScanThreads = 256, kScanItems = 8, kScanTile = kScanThreads * kScanItems;
+
+inline int64_t scan_tiles(int64_t cells) { return (cells + kScanTile - 1) / kScanTile; }
+
 template <int = 0>
-__global__ void compact_sites_kernel(const int32_t* __restrict__ mask, int32_t* __restrict__ index,
-                                     int64_t cells, int height, int width, int64_t capacity,
-                                     int32_t* __restrict__ coords, int32_t* __restrict__ count,
-                                     int32_t* __restrict__ total, int32_t* __restrict__ overflow) {
-  const int64_t k = int64_t(blockIdx.x) * blockDim.x + threadIdx.x;
-  if (k >= cells) return;
-  const int32_t m = mask[k], row = index[k];
-  if (k == cells - 1) {
-    const int64_t n = int64_t(row) + m;
+__global__ void __launch_bounds__(kScanThreads)
+    scan_compact_sites_kernel(const int32_t* __restrict__ mask, int32_t* __restrict__ index,
+                              int64_t cells, int height, int width, int64_t capacity,
+                              int32_t* __restrict__ coords, int32_t* __restrict__ count,
+                              int32_t* __restrict__ total, int32_t* __restrict__ overflow,
+                              unsigned long long* status) {
+  using BlockScan = cub::BlockScan<int32_t, kScanThreads>;
+  __shared__ typename BlockScan::TempStorage scan_storage;
+  __shared__ int32_t s_prefix;
+  const int tile = blockIdx.x;
+  const int64_t first = int64_t(tile) * kScanTile + int64_t(threadIdx.x) * kScanItems;
+  int32_t m[kScanItems];
+  int32_t sum = 0;
+#pragma unroll
+  for (int i = 0; i < kScanItems; ++i) {
+    m[i] = first + i < cells ? mask[first + i] : 0;
+    sum += m[i];
+  }
+  int32_t before = 0, aggregate = 0;
+  BlockScan(scan_storage).ExclusiveSum(sum, before, aggregate);
+  if (threadIdx.x < 32) {
+    const unsigned lane = threadIdx.x, all = 0xffffffffu;
+    const auto publish = [&](unsigned long long flag, int32_t v) {
+      atomicExch(status + tile, flag << 32 | unsigned(v));
+    };
+    int32_t prefix = 0;
+    if (tile > 0) {
+      if (lane == 0) publish(1, aggregate);
+      int pred = tile - 1 - int(lane);  // lane 0: the nearest predecessor
+      while (true) {
+        // Off the start counts as an inclusive prefix of 0.
+        const unsigned long long word = pred >= 0 ? atomicOr(status + pred, 0ull) : 2ull << 32;
+        const unsigned flag = unsigned(word >> 32);
+        if (__any_sync(all, flag == 0)) continue;  // a predecessor has not published yet
+        const unsigned inclusive = __ballot_sync(all, flag == 2);
+        const unsigned stop = inclusive ? unsigned(__ffs(int(inclusive)) - 1) : 32u;
+        int32_t v = lane <= stop ? int32_t(unsigned(word)) : 0;
+#pragma unroll
+        for (int o = 16; o > 0; o /= 2) v += __shfl_down_sync(all, v, o);
+        prefix += __shfl_sync(all, v, 0);
+        if (inclusive) break;
+        pred -= 32;
+      }
+    }
+    if (lane == 0) {
+      publish(2, prefix + aggregate);
+      s_prefix = prefix;
+    }
+  }
+  __syncthreads();
+  int64_t row = int64_t(s_prefix) + before;
+  const int64_t plane = int64_t(height) * width;
+#pragma unroll
+  for (int i = 0; i < kScanItems; ++i) {
+    const int64_t k = first + i;
+    if (k >= cells) break;
+    if (m[i] && row < capacity) {
+      const int64_t yx = k % plane;
+      coords[3 * row] = int32_t(k / plane);
+      coords[3 * row + 1] = int32_t(yx / width);
+      coords[3 * row + 2] = int32_t(yx % width);
+      index[k] = int32_t(row);
+    } else {
+      index[k] = -1;
+    }
+    row += m[i];
+  }
+  if (tile == int(gridDim.x) - 1 && threadIdx.x == kScanThreads - 1) {
+    const int64_t n = row;  // the last thread's row after its cells: every site
     *count = int32_t(n < capacity ? n : capacity);
     if (total) *total = int32_t(n);
     if (overflow && n > capacity) *overflow = 1;
-  }
-  if (m && row < capacity) {
-    const int64_t plane = int64_t(height) * width, yx = k % plane;
-    coords[3 * int64_t(row)] = int32_t(k / plane);
-    coords[3 * int64_t(row) + 1] = int32_t(yx / width);
-    coords[3 * int64_t(row) + 2] = int32_t(yx % width);
-  } else {
-    index[k] = -1;
   }
 }
 
@@ -184,10 +249,17 @@ namespace detail {
 // optional device ints). With SiteCount::host the unclamped count is copied back (one
 // synchronisation): out.num_sites and index.num_sites get it clamped to the capacity and it is
 // returned. With SiteCount::device both are -1 and so is the return value.
+// The mask's buffer also holds the scan's tile status words (after the mask, 8-byte aligned),
+// so that one memset clears both.
+inline size_t mask_ints(int64_t cells) { return size_t(cells + 1) / 2 * 2 + 2 * size_t(scan_tiles(cells)); }
+inline unsigned long long* scan_status(Context& ctx, int64_t cells) {
+  return reinterpret_cast<unsigned long long*>(ctx.ws.mask.data() + size_t(cells + 1) / 2 * 2);
+}
+
 inline void begin_marks(Context& ctx, int64_t cells) {
-  ctx.ws.mask.reserve(size_t(cells));
+  ctx.ws.mask.reserve(mask_ints(cells));
   SCATTERCONV_CUDA_CHECK(
-      cudaMemsetAsync(ctx.ws.mask.data(), 0, sizeof(int32_t) * size_t(cells), ctx.stream()));
+      cudaMemsetAsync(ctx.ws.mask.data(), 0, sizeof(int32_t) * mask_ints(cells), ctx.stream()));
 }
 
 template <class T>
@@ -206,17 +278,12 @@ int64_t finish_marks(Context& ctx, DeviceSiteIndex& index, DeviceSparseTensor<U>
   cudaStream_t s = ctx.stream();
   const bool host = ctx.site_count == SiteCount::host;
   if (host && !total) total = ctx.ws.site_total.data();
-  size_t tmp = 0;
-  SCATTERCONV_CUDA_CHECK(cub::DeviceScan::ExclusiveSum(nullptr, tmp, ctx.ws.mask.data(),
-                                                       index.grid.data(), int(cells), s));
-  ctx.ws.scan_tmp.reserve(std::max<size_t>(tmp, 1));
-  SCATTERCONV_CUDA_CHECK(cub::DeviceScan::ExclusiveSum(ctx.ws.scan_tmp.data(), tmp,
-                                                       ctx.ws.mask.data(), index.grid.data(),
-                                                       int(cells), s));
-  compact_sites_kernel<0><<<blocks_for(cells), kThreads, 0, s>>>(
-      ctx.ws.mask.data(), index.grid.data(), cells, index.height, index.width, out.capacity,
-      out.coords.data(), out.count.data(), total, overflow);
-  SCATTERCONV_CUDA_CHECK_LAUNCH("compact_sites_kernel");
+  if (cells > 0) {
+    scan_compact_sites_kernel<0><<<unsigned(scan_tiles(cells)), kScanThreads, 0, s>>>(
+        ctx.ws.mask.data(), index.grid.data(), cells, index.height, index.width, out.capacity,
+        out.coords.data(), out.count.data(), total, overflow, scan_status(ctx, cells));
+    SCATTERCONV_CUDA_CHECK_LAUNCH("scan_compact_sites_kernel");
+  }
   const int64_t n = host ? read_count(ctx, total) : -1;
   out.num_sites = host ? std::min(n, out.capacity) : -1;
   index.num_sites = out.num_sites;

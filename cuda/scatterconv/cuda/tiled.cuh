@@ -21,6 +21,7 @@
 #include "scatterconv/cuda/context.cuh"
 #include "scatterconv/cuda/numeric.cuh"
 #include "scatterconv/cuda/sites.cuh"
+#include "scatterconv/cuda/wmma_tile.cuh"
 #include "scatterconv/tap_geometry.hpp"
 
 namespace scatterconv::cuda::detail {
@@ -219,31 +220,21 @@ __global__ void __launch_bounds__((BM / TM) * (BN / TN))
   }
 }
 
-// ---- __half: WMMA 16x16x16, WM x WN warps of FM x FN fragments, fp32 accumulators ----------
-// The half kernel's static shared memory for a BM x BN tile at BK channels per step: two stages
-// of A (BM x BK) and B (BK x BN) halves, rows padded by 8; the fp32 epilogue tile (BM x BN,
-// rows padded by 4) reuses them. One formula for the kernel and the host's choice of BK.
-__host__ __device__ constexpr size_t tiled_f16_static_smem(int bm, int bn, int bk) {
-  return 2 * (size_t(bm) * (bk + 8) + size_t(bk) * (bn + 8)) * 2 > size_t(bm) * (bn + 4) * 4
-             ? 2 * (size_t(bm) * (bk + 8) + size_t(bk) * (bn + 8)) * 2
-             : size_t(bm) * (bn + 4) * 4;
-}
-
-// BK input channels per step (32 or 64). A block walks (active tap, k-chunk) steps one after
-// the other, each a global load and a few MMAs: at the paper's sparsity the kernel is bound by
-// that chain's latency, not by the tensor cores, so 64 channels per step (half the steps, twice
-// the loads in flight) where there are 64 or more input channels.
-template <int WM, int WN, int FM, int FN, int BK>
+// ---- __half: WMMA 16x16x16 (wmma_tile.cuh), WM x WN warps of FM x FN fragments ------------
+// BK input channels per step (32 or 64), STAGES shared stages (2 or 3) when pipelined. A block
+// walks (active tap, k-chunk) steps one after the other, each a global gather and a few MMAs:
+// at the paper's sparsity the kernel is bound by that chain's latency, not by the tensor cores.
+// So 64 channels per step where there are 64 or more input channels (half the steps, twice the
+// bytes per load), and the steps' gathers issued STAGES - 1 steps ahead (cp.async), so that
+// that many are in flight while the tensor cores work.
+template <int WM, int WN, int FM, int FN, int BK, int STAGES>
 __global__ void __launch_bounds__(WM * WN * 32) tiled_conv_f16_kernel(TiledArgs<__half> a) {
 #if !defined(__CUDA_ARCH__) || __CUDA_ARCH__ >= 700
-  using namespace nvcuda;
-  static_assert(BK == 32 || BK == 64, "BK is 32 or 64 input channels per step");
-  constexpr int BM = WM * FM * 16, BN = WN * FN * 16, NT = WM * WN * 32;
-  constexpr int LDA = BK + 8, LDB = BN + 8, LDC = BN + 4;
+  using Tile = WmmaTile<WM, WN, FM, FN, BK>;
+  constexpr int BM = Tile::BM, BN = Tile::BN, NT = Tile::NT;
+  constexpr int LDA = Tile::LDA, LDB = Tile::LDB, LDC = Tile::LDC;
   extern __shared__ int32_t s_dyn[];
-  // Two stages of A (BM x BK) and B (BK x BN); the fp32 tile Cs of the epilogue reuses them.
-  constexpr int STAGE = BM * LDA + BK * LDB;
-  __shared__ __align__(128) unsigned char s_raw[tiled_f16_static_smem(BM, BN, BK)];
+  __shared__ __align__(128) unsigned char s_raw[wmma_tile_smem(BM, BN, BK, STAGES)];
   __half* const s_ab = reinterpret_cast<__half*>(s_raw);
   float* const Cs = reinterpret_cast<float*>(s_raw);
   const int row0 = blockIdx.x * BM, n0 = blockIdx.y * BN;
@@ -256,90 +247,32 @@ __global__ void __launch_bounds__(WM * WN * 32) tiled_conv_f16_kernel(TiledArgs<
   int32_t* s_any = s_dyn + taps * BM;
   tile_neighbours<__half, BM, NT>(a, row0, n_out, s_nb, s_any);
 
-  const int tid = threadIdx.x, warp = tid / 32, wm = warp / WN, wn = warp % WN;
+  const int tid = threadIdx.x;
   const int cin = a.cin, cout = a.cout;
   // 16-byte loads when every row segment of 8 halves is whole and aligned.
   const bool vec = (cin % 8 == 0) && (cout % 8 == 0) &&
                    (reinterpret_cast<uintptr_t>(a.x) % 16 == 0) &&
                    (reinterpret_cast<uintptr_t>(a.w) % 16 == 0);
-  wmma::fragment<wmma::accumulator, 16, 16, 16, float> acc[FM][FN];
-#pragma unroll
-  for (int i = 0; i < FM; ++i)
-#pragma unroll
-    for (int j = 0; j < FN; ++j) wmma::fill_fragment(acc[i][j], 0.f);
-
-  auto mma = [&](const __half* As, const __half* Bs) {
-#pragma unroll
-    for (int kk = 0; kk < BK; kk += 16) {
-      wmma::fragment<wmma::matrix_a, 16, 16, 16, __half, wmma::row_major> fa[FM];
-      wmma::fragment<wmma::matrix_b, 16, 16, 16, __half, wmma::row_major> fb[FN];
-#pragma unroll
-      for (int i = 0; i < FM; ++i)
-        wmma::load_matrix_sync(fa[i], &As[((wm * FM + i) * 16) * LDA + kk], LDA);
-#pragma unroll
-      for (int j = 0; j < FN; ++j)
-        wmma::load_matrix_sync(fb[j], &Bs[kk * LDB + (wn * FN + j) * 16], LDB);
-#pragma unroll
-      for (int i = 0; i < FM; ++i)
-#pragma unroll
-        for (int j = 0; j < FN; ++j) wmma::mma_sync(acc[i][j], fa[i], fb[j], acc[i][j]);
-    }
-  };
-
+  Tile tile;
   const __half zero = __float2half(0.f);
   const int n_act = s_any[taps];
   const int kchunks = (cin + BK - 1) / BK, n_iter = n_act * kchunks;
   if (vec && a.pipeline) {
-    // Double-buffered: the next (tap, k-chunk)'s 16-byte loads are in flight in registers
-    // while the tensor cores work on the current stage. One barrier per chunk.
-    constexpr int A_PER = BM * (BK / 8) / NT, B_PER = BK * (BN / 8) / NT;
-    static_assert(A_PER * NT == BM * (BK / 8) && B_PER * NT == BK * (BN / 8), "tile / threads");
-    uint4 ra[A_PER], rb[B_PER];
-    auto load = [&](int it) {
+    tile.template pipelined<STAGES>(n_iter, s_ab, [&](int it, __half* As, __half* Bs) {
       const int t = s_any[it / kchunks], k0 = (it % kchunks) * BK;
       const int32_t* nb = s_nb + t * BM;
       const __half* wt = a.w + int64_t(t) * cin * cout;
-#pragma unroll
-      for (int q = 0; q < A_PER; ++q) {
-        const int i = tid + q * NT, r = i / (BK / 8), k = (i % (BK / 8)) * 8, row = nb[r];
-        ra[q] = make_uint4(0, 0, 0, 0);
-        if (row >= 0 && k0 + k < cin)
-          ra[q] = __ldg(reinterpret_cast<const uint4*>(a.x + int64_t(row) * cin + k0 + k));
+      for (int i = tid; i < BM * (BK / 8); i += NT) {
+        const int r = i / (BK / 8), k = (i % (BK / 8)) * 8, row = nb[r];
+        const bool ok = row >= 0 && k0 + k < cin;
+        copy16_async(&As[r * LDA + k], ok ? a.x + int64_t(row) * cin + k0 + k : a.x, ok);
       }
-#pragma unroll
-      for (int q = 0; q < B_PER; ++q) {
-        const int i = tid + q * NT, k = i / (BN / 8), n = (i % (BN / 8)) * 8;
-        rb[q] = make_uint4(0, 0, 0, 0);
-        if (k0 + k < cin && n0 + n < cout)
-          rb[q] = __ldg(reinterpret_cast<const uint4*>(wt + int64_t(k0 + k) * cout + n0 + n));
+      for (int i = tid; i < BK * (BN / 8); i += NT) {
+        const int k = i / (BN / 8), n = (i % (BN / 8)) * 8;
+        const bool ok = k0 + k < cin && n0 + n < cout;
+        copy16_async(&Bs[k * LDB + n], ok ? wt + int64_t(k0 + k) * cout + n0 + n : a.w, ok);
       }
-    };
-    auto store = [&](int st) {
-      __half* As = s_ab + st * STAGE;
-      __half* Bs = As + BM * LDA;
-#pragma unroll
-      for (int q = 0; q < A_PER; ++q) {
-        const int i = tid + q * NT;
-        *reinterpret_cast<uint4*>(&As[(i / (BK / 8)) * LDA + (i % (BK / 8)) * 8]) = ra[q];
-      }
-#pragma unroll
-      for (int q = 0; q < B_PER; ++q) {
-        const int i = tid + q * NT;
-        *reinterpret_cast<uint4*>(&Bs[(i / (BN / 8)) * LDB + (i % (BN / 8)) * 8]) = rb[q];
-      }
-    };
-    if (n_iter > 0) {
-      load(0);
-      store(0);
-    }
-    __syncthreads();
-    for (int it = 0; it < n_iter; ++it) {
-      const int st = it & 1;
-      if (it + 1 < n_iter) load(it + 1);
-      mma(s_ab + st * STAGE, s_ab + st * STAGE + BM * LDA);
-      if (it + 1 < n_iter) store(st ^ 1);
-      __syncthreads();
-    }
+    });
   } else {
     __half* As = s_ab;
     __half* Bs = s_ab + BM * LDA;
@@ -374,31 +307,17 @@ __global__ void __launch_bounds__(WM * WN * 32) tiled_conv_f16_kernel(TiledArgs<
         }
       }
       __syncthreads();
-      mma(As, Bs);
+      tile.mma(As, Bs);
       __syncthreads();
     }
   }
-#pragma unroll
-  for (int i = 0; i < FM; ++i)
-#pragma unroll
-    for (int j = 0; j < FN; ++j)
-      wmma::store_matrix_sync(&Cs[((wm * FM + i) * 16) * LDC + (wn * FN + j) * 16], acc[i][j], LDC,
-                              wmma::mem_row_major);
-  __syncthreads();
+  tile.store(Cs);
   if (vec) {
     for (int i = tid; i < BM * (BN / 8); i += NT) {
       const int r = i / (BN / 8), n = (i % (BN / 8)) * 8, row = row0 + r;
       if (row >= n_out || n0 + n >= cout) continue;
-      alignas(16) __half h[8];
-#pragma unroll
-      for (int q = 0; q < 8; ++q) {
-        float v = Cs[r * LDC + n + q];
-        if (a.bias) v += __half2float(a.bias[n0 + n + q]);
-        if (a.relu) v = fmaxf(v, 0.f);
-        h[q] = __float2half_rn(v);
-      }
-      *reinterpret_cast<uint4*>(a.out + int64_t(row) * cout + n0 + n) =
-          *reinterpret_cast<const uint4*>(h);
+      write_half8(&Cs[r * LDC + n], a.bias ? a.bias + n0 + n : nullptr, a.relu,
+                  a.out + int64_t(row) * cout + n0 + n);
     }
   } else {
     for (int i = tid; i < BM * BN; i += NT) {
@@ -455,25 +374,40 @@ inline void tiled_conv(Context& ctx, const TiledArgs<float>& a, int64_t out_rows
     launch_tiled(tiled_conv_f32_kernel<32, 32, 16, 4, 4>, grid, 64, smem, s, a);
 }
 
-template <int BK>
+// One tile shape; a shape whose S stages would pass 48 KiB of static shared memory (the host
+// never picks it: `fits` below) is not instantiated and takes 2 stages.
+template <int WM, int WN, int FM, int FN, int BK, int S>
+void launch_tiled_f16(dim3 grid, size_t smem, cudaStream_t s, const TiledArgs<__half>& a) {
+  constexpr int bm = WM * FM * 16, bn = WN * FN * 16;
+  if constexpr (wmma_tile_smem(bm, bn, BK, S) <= 48 * 1024)
+    launch_tiled(tiled_conv_f16_kernel<WM, WN, FM, FN, BK, S>, grid, WM * WN * 32, smem, s, a);
+  else
+    launch_tiled(tiled_conv_f16_kernel<WM, WN, FM, FN, BK, 2>, grid, WM * WN * 32, smem, s, a);
+}
+
+template <int BK, int S>
 void tiled_conv_f16(const TiledArgs<__half>& a, bool tall, int bn, dim3 grid, size_t smem, cudaStream_t s) {
   if (tall) {
-    if (bn == 64) launch_tiled(tiled_conv_f16_kernel<2, 2, 2, 2, BK>, grid, 128, smem, s, a);
-    else if (bn == 32) launch_tiled(tiled_conv_f16_kernel<2, 2, 2, 1, BK>, grid, 128, smem, s, a);
-    else launch_tiled(tiled_conv_f16_kernel<2, 1, 2, 1, BK>, grid, 64, smem, s, a);
+    if (bn == 64) launch_tiled_f16<2, 2, 2, 2, BK, S>(grid, smem, s, a);
+    else if (bn == 32) launch_tiled_f16<2, 2, 2, 1, BK, S>(grid, smem, s, a);
+    else launch_tiled_f16<2, 1, 2, 1, BK, S>(grid, smem, s, a);
   } else {
-    if (bn == 64) launch_tiled(tiled_conv_f16_kernel<2, 2, 1, 2, BK>, grid, 128, smem, s, a);
-    else if (bn == 32) launch_tiled(tiled_conv_f16_kernel<2, 2, 1, 1, BK>, grid, 128, smem, s, a);
-    else launch_tiled(tiled_conv_f16_kernel<2, 1, 1, 1, BK>, grid, 64, smem, s, a);
+    if (bn == 64) launch_tiled_f16<2, 2, 1, 2, BK, S>(grid, smem, s, a);
+    else if (bn == 32) launch_tiled_f16<2, 2, 1, 1, BK, S>(grid, smem, s, a);
+    else launch_tiled_f16<2, 1, 1, 1, BK, S>(grid, smem, s, a);
   }
 }
 
 // ctx.tiled_k_chunk: input channels per step, 32 or 64; 0 picks 64 from 64 input channels on.
+// ctx.tiled_stages: shared stages of the pipelined kernel, 2 or 3; 0 picks 3 where they fit.
 inline void tiled_conv(Context& ctx, const TiledArgs<__half>& a, int64_t out_rows) {
-  const int k_chunk = ctx.tiled_k_chunk;
+  const int k_chunk = ctx.tiled_k_chunk, stages = ctx.tiled_stages;
   if (k_chunk != 0 && k_chunk != 32 && k_chunk != 64)
     throw std::invalid_argument("cuda::Context::tiled_k_chunk must be 0, 32 or 64 (got " +
                                 std::to_string(k_chunk) + ")");
+  if (stages != 0 && stages != 2 && stages != 3)
+    throw std::invalid_argument("cuda::Context::tiled_stages must be 0, 2 or 3 (got " +
+                                std::to_string(stages) + ")");
   if (out_rows == 0) return;
   const int taps = a.inv.taps();
   const int bn = a.cout <= 16 ? 16 : a.cout <= 32 ? 32 : 64;
@@ -482,12 +416,17 @@ inline void tiled_conv(Context& ctx, const TiledArgs<__half>& a, int64_t out_row
   const int bm = tall ? 64 : 32;
   const dim3 grid(unsigned((out_rows + bm - 1) / bm), unsigned((a.cout + bn - 1) / bn));
   const size_t smem = prologue_smem(taps, bm);
-  // 64 channels per step only where the kernel's static stages plus the prologue fit 48 KiB
-  // (taps <= 47 at the largest tile): else 32, also when 64 was asked for (a speed choice only).
-  const bool fits64 = tiled_f16_static_smem(bm, bn, 64) + smem <= 48 * 1024;
-  const int bk = fits64 && (k_chunk == 64 || (k_chunk == 0 && a.cin >= 64)) ? 64 : 32;
-  if (bk == 64) tiled_conv_f16<64>(a, tall, bn, grid, smem, ctx.stream());
-  else tiled_conv_f16<32>(a, tall, bn, grid, smem, ctx.stream());
+  // The kernel's static stages plus the prologue must fit 48 KiB: 64 channels per step only
+  // where two stages do (taps <= 47 at the largest tile), three stages only where they do at
+  // the chosen step; else 32 channels, 2 stages, also when asked for more (a speed choice only).
+  auto fits = [&](int bk, int st) { return wmma_tile_smem(bm, bn, bk, st) + smem <= 48 * 1024; };
+  const int bk = fits(64, 2) && (k_chunk == 64 || (k_chunk == 0 && a.cin >= 64)) ? 64 : 32;
+  const int st = a.pipeline && stages != 2 && fits(bk, 3) ? 3 : 2;
+  cudaStream_t s = ctx.stream();
+  if (bk == 64 && st == 3) tiled_conv_f16<64, 3>(a, tall, bn, grid, smem, s);
+  else if (bk == 64) tiled_conv_f16<64, 2>(a, tall, bn, grid, smem, s);
+  else if (st == 3) tiled_conv_f16<32, 3>(a, tall, bn, grid, smem, s);
+  else tiled_conv_f16<32, 2>(a, tall, bn, grid, smem, s);
 }
 
 }  // namespace scatterconv::cuda::detail
