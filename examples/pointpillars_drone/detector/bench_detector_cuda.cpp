@@ -168,12 +168,15 @@ int main(int argc, char** argv) {
       bool speculative;  // CudaNetworkOptions::speculative_capacities
       bool split_head = true;  // CudaNetworkOptions::split_head
       bool overlap = false;    // CudaNetworkOptions::overlap_upsamples
+      ConvAlgo algo = ConvAlgo::automatic;  // CudaNetworkOptions::conv_algo
     };
     const auto sparse = BackboneMode::sparse, dense = BackboneMode::dense;
     const auto in_graph = PillarizerMode::in_graph, thrust = PillarizerMode::thrust;
     const Mode modes[] = {{"sparse graph", Precision::fp16, sparse, true, in_graph, true},
                           {"sparse graph, whole head", Precision::fp16, sparse, true, in_graph, true, false},
                           {"sparse graph, overlapped upsamples", Precision::fp16, sparse, true, in_graph, true, true, true},
+                          {"sparse graph, tiled convs", Precision::fp16, sparse, true, in_graph, true, true, false,
+                           ConvAlgo::tiled},
                           {"sparse graph, bound capacities", Precision::fp16, sparse, true, in_graph, false},
                           {"sparse graph, thrust pillarizer", Precision::fp16, sparse, true, thrust, true},
                           {"sparse eager", Precision::fp16, sparse, false, in_graph, true},
@@ -201,6 +204,7 @@ int main(int argc, char** argv) {
       o.speculative_capacities = m.speculative;
       o.split_head = m.split_head;
       o.overlap_upsamples = m.overlap;
+      o.conv_algo = m.algo;
       CudaNetwork gpu(cpu.layers(), cpu.config().pillars, o);
       device = gpu.device_name();
       HeadOutput head;

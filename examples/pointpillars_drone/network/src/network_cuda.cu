@@ -46,25 +46,38 @@ struct CandidateRecord {
 };
 
 // ---- PFN --------------------------------------------------------------------------------------
-// One thread per (pillar, channel): relu(W' f + b') maxed over the pillar's points, with the
-// CPU's operations in the CPU's order (explicit roundings: bitwise the CPU's float result).
+// One thread per (pillar, channel), a block = `pillars_per_block` pillars x C channels:
+// relu(W' f + b') maxed over the pillar's points, with the CPU's operations in the CPU's order
+// (explicit roundings: bitwise the CPU's float result). The block's points' features are staged
+// in shared memory first, all their loads in flight at once: read in the loop over a pillar's
+// points, they were a chain of dependent global loads, and the pillar with the most points (up to
+// max_points_per_pillar) set the kernel's time. Rows past the staged `stage_rows` (host pillars
+// with more points than the config's maximum) are read from global memory.
 // Sparse: writes row p of the input map and its coords (0, iy, ix); dense (dense_width > 0):
 // writes the pillar's cell of the zero-filled B x H x W x C map.
 template <class T>
 __global__ void pfn_kernel(const int32_t* __restrict__ pillar_coords, const int32_t* __restrict__ offsets,
                            const float* __restrict__ features, const int32_t* __restrict__ count, int64_t bound,
                            const float* __restrict__ w, const float* __restrict__ b, int channels, int nf,
-                           T* __restrict__ out, int32_t* __restrict__ out_coords, int dense_width) {
-  extern __shared__ float s_wb[];  // nf x C weights, then C biases
+                           int pillars_per_block, int stage_rows, T* __restrict__ out,
+                           int32_t* __restrict__ out_coords, int dense_width) {
+  extern __shared__ float s_wb[];  // nf x C weights, C biases, then stage_rows x nf features
+  const int64_t n = bound < *count ? bound : *count;
+  const int64_t p0 = int64_t(blockIdx.x) * pillars_per_block;
+  if (p0 >= n) return;  // the whole block
+  const int64_t p_end = p0 + pillars_per_block < n ? p0 + pillars_per_block : n;
+  const int32_t r0 = offsets[p0];
+  const int32_t staged = min(offsets[p_end] - r0, stage_rows);
+  float* const s_f = s_wb + (nf + 1) * channels;
   for (int i = threadIdx.x; i < (nf + 1) * channels; i += blockDim.x) s_wb[i] = i < nf * channels ? w[i] : b[i - nf * channels];
+  for (int i = threadIdx.x; i < staged * nf; i += blockDim.x) s_f[i] = features[int64_t(r0) * nf + i];
   __syncthreads();
-  const int64_t e = int64_t(blockIdx.x) * blockDim.x + threadIdx.x;
-  const int64_t p = e / channels;
-  if (p >= bound || p >= *count) return;
-  const int ch = int(e % channels);
+  const int64_t p = p0 + threadIdx.x / channels;
+  if (p >= p_end) return;
+  const int ch = int(threadIdx.x % channels);
   float o = 0.f;  // ReLU >= 0 and every pillar has a point: 0 is the max's identity
   for (int32_t r = offsets[p]; r < offsets[p + 1]; ++r) {
-    const float* f = features + int64_t(r) * nf;
+    const float* f = r - r0 < staged ? s_f + int64_t(r - r0) * nf : features + int64_t(r) * nf;
     float acc = s_wb[nf * channels + ch];
     for (int k = 0; k < nf; ++k) acc = __fadd_rn(acc, __fmul_rn(f[k], s_wb[k * channels + ch]));
     o = o < acc ? acc : o;  // std::max(o, acc)
@@ -81,6 +94,27 @@ __global__ void pfn_kernel(const int32_t* __restrict__ pillar_coords, const int3
     out_coords[3 * p + 2] = ix;
   }
 }
+
+// The PFN's launch: pillars per block (256 threads' worth, at least one pillar) and shared
+// memory (weights, biases, the block's points at max_points_per_pillar each, within 48 KiB).
+struct PfnLaunch {
+  int pillars_per_block = 1, stage_rows = 0;
+  size_t smem = 0;
+  static PfnLaunch make(int channels, int nf, int max_points) {
+    PfnLaunch l;
+    l.pillars_per_block = std::max(1, 256 / channels);
+    const size_t weights = sizeof(float) * size_t(nf + 1) * channels, limit = 48 * 1024;
+    while (l.pillars_per_block > 1 &&
+           weights + sizeof(float) * size_t(l.pillars_per_block) * max_points * nf > limit)
+      l.pillars_per_block /= 2;
+    const size_t room = limit > weights ? (limit - weights) / (sizeof(float) * nf) : 0;
+    l.stage_rows = int(std::min<size_t>(room, size_t(l.pillars_per_block) * max_points));
+    l.smem = weights + sizeof(float) * size_t(l.stage_rows) * nf;
+    return l;
+  }
+  unsigned blocks(int64_t pillars) const { return unsigned((pillars + pillars_per_block - 1) / pillars_per_block); }
+  int threads(int channels) const { return pillars_per_block * channels; }
+};
 
 // ---- candidates ---------------------------------------------------------------------------
 // flag[e] for e = row * A + a: the anchor's logit (head GEMM + bias, the value downloaded) is
@@ -200,8 +234,8 @@ __global__ void set_value_kernel(int32_t* p, int32_t v) { *p = v; }
 // launch over fixed capacities, so that they can join the network's CUDA graph: admission in
 // first-point order by a scan of the first-point flags (no sort of the cells), the pillars'
 // raster order by a scan over the grid, the points' arrival order inside a pillar by a stable
-// radix sort by cell, then PillarizerCuda's own ranks and features kernels (same arithmetic,
-// same bits as the CPU Pillarizer).
+// radix sort by pillar (fewer key bits than by cell), then PillarizerCuda's own ranks and
+// features kernels (same arithmetic, same bits as the CPU Pillarizer).
 enum PillarStat { kInRange, kOccupied, kInDropped, kUsed, kPillars, kStatCount };
 
 // The per-frame counts, gathered on the device and downloaded by one copy at the end of the
@@ -215,19 +249,16 @@ enum FrameCount { kHeadSites, kCandidates, kOverflow, kNeeded };
 constexpr int64_t kCapacityWindow = 64;
 int64_t speculative_capacity(int64_t n) { return (n + (n + 3) / 4 + 64 + 255) / 256 * 256; }
 
-// Per point slot i < capacity: cell or -1, sort key (cells past the frame or out of range),
-// first point of each cell (atomicMin), in-range count (one atomic per warp).
+// Per point slot i < capacity: cell or -1, first point of each cell (atomicMin), in-range
+// count (one atomic per warp).
 __global__ void points_cells_kernel(const float4* __restrict__ points, const int32_t* __restrict__ n_dev,
                                     int64_t capacity, gpu::kernels::Geometry g, int32_t* __restrict__ cell_of,
-                                    uint32_t* __restrict__ keys, int32_t* __restrict__ first,
-                                    int32_t* __restrict__ stats) {
+                                    int32_t* __restrict__ first, int32_t* __restrict__ stats) {
   const int64_t i = int64_t(blockIdx.x) * blockDim.x + threadIdx.x;
-  const int cells = g.nx * g.ny;
   int c = -1;
   if (i < *n_dev) c = gpu::kernels::point_cell(points[i], g);
   if (i < capacity) {
     cell_of[i] = c;
-    keys[i] = c >= 0 ? uint32_t(c) : uint32_t(cells);
     if (c >= 0) atomicMin(&first[c], int32_t(i));
   }
   const unsigned in = __ballot_sync(0xffffffffu, c >= 0);
@@ -269,17 +300,40 @@ __global__ void number_cells_kernel(const int32_t* __restrict__ admitted, int32_
   }
 }
 
-__global__ void dropped_points_kernel(const int32_t* __restrict__ cell_of, const int32_t* __restrict__ pillar_of_cell,
-                                      int64_t capacity, int32_t* __restrict__ stats) {
+// Per point slot: its sort key, the pillar (raster order) or max_pillars for none (out of range,
+// past the frame, or in a dropped pillar: those sort last), and the count of points in dropped
+// pillars. Sorting by pillar rather than by cell takes fewer key bits, so fewer radix passes;
+// the admitted points come out in the same order (pillar ids grow with the cell).
+__global__ void point_keys_kernel(const int32_t* __restrict__ cell_of, const int32_t* __restrict__ pillar_of_cell,
+                                  int64_t capacity, int max_pillars, uint32_t* __restrict__ keys,
+                                  int32_t* __restrict__ stats) {
   const int64_t i = int64_t(blockIdx.x) * blockDim.x + threadIdx.x;
-  const bool dropped = i < capacity && cell_of[i] >= 0 && pillar_of_cell[cell_of[i]] < 0;
+  const int c = i < capacity ? cell_of[i] : -1;
+  const int p = c >= 0 ? pillar_of_cell[c] : -1;
+  if (i < capacity) keys[i] = p >= 0 ? uint32_t(p) : uint32_t(max_pillars);
+  const bool dropped = c >= 0 && p < 0;
   const unsigned d = __ballot_sync(0xffffffffu, dropped);
   if ((threadIdx.x & 31) == 0 && d) atomicAdd(&stats[kInDropped], __popc(d));
 }
 
+// The in-graph sort's keys are pillars already; max_pillars (none) maps to -1.
+struct PillarOfKey {
+  int none;
+  __device__ int operator()(int key) const { return key < none ? key : -1; }
+};
+
 __global__ void iota_kernel(int32_t* v, int64_t n) {
   const int64_t i = int64_t(blockIdx.x) * blockDim.x + threadIdx.x;
   if (i < n) v[i] = int32_t(i);
+}
+
+scu::Algo to_algo(ConvAlgo a) {
+  switch (a) {
+    case ConvAlgo::tiled: return scu::Algo::tiled;
+    case ConvAlgo::gather_gemm: return scu::Algo::gather_gemm;
+    case ConvAlgo::gemm_scatter: return scu::Algo::gemm_scatter;
+    default: return scu::Algo::automatic;
+  }
 }
 
 std::string cuda_error_text(cudaError_t e) {
@@ -328,11 +382,13 @@ class NetworkGpu final : public NetworkGpuBase {
     SCATTERCONV_CUDA_CHECK(cudaStreamCreateWithFlags(&stream_, cudaStreamNonBlocking));
     try {
       ctx_ = std::make_unique<scu::Context>(stream_);
+      ctx_->algo = to_algo(opt_.conv_algo);
       for (auto& ev : ev_) SCATTERCONV_CUDA_CHECK(cudaEventCreate(&ev));
       SCATTERCONV_CUDA_CHECK(cudaEventCreate(&ev_mid_));
       if (overlap()) {  // the upsamples' stream, its own cuBLAS handle and workspace
         SCATTERCONV_CUDA_CHECK(cudaStreamCreateWithFlags(&side_stream_, cudaStreamNonBlocking));
         side_ctx_ = std::make_unique<scu::Context>(side_stream_);
+        side_ctx_->algo = ctx_->algo;
         for (auto& ev : ev_fork_) SCATTERCONV_CUDA_CHECK(cudaEventCreateWithFlags(&ev, cudaEventDisableTiming));
         SCATTERCONV_CUDA_CHECK(cudaEventCreateWithFlags(&ev_join_, cudaEventDisableTiming));
         block_out_.resize(L_.blocks.size());
@@ -532,9 +588,10 @@ class NetworkGpu final : public NetworkGpuBase {
     if (L_.pfn.in_features != kPointFeatures)
       throw std::invalid_argument("CudaNetwork: the PFN takes " + std::to_string(L_.pfn.in_features) +
                                   " features, the pillarizer gives " + std::to_string(kPointFeatures));
-    if (size_t(L_.pfn.in_features + 1) * L_.pfn.out_channels * sizeof(float) > 48 * 1024)
+    if (size_t(L_.pfn.in_features + 1) * L_.pfn.out_channels * sizeof(float) > 48 * 1024 ||
+        L_.pfn.out_channels > 1024)
       throw std::invalid_argument("CudaNetwork: pfn_channels " + std::to_string(L_.pfn.out_channels) +
-                                  " is too large for the PFN kernel's shared memory");
+                                  " is too large for the PFN kernel (shared memory, threads per block)");
     if (L_.upsamples.size() > size_t(scu::detail::kMaxConcatInputs))
       throw std::invalid_argument("CudaNetwork: more upsamples than the CUDA concat takes");
     for (const ConvLayer& u : L_.upsamples) {
@@ -881,7 +938,7 @@ class NetworkGpu final : public NetworkGpuBase {
     sorted_keys_.reserve(c);
     first_.reserve(cells);
     admitted_.reserve(cells);
-    pillar_of_cell_.reserve(cells + 1);
+    pillar_of_cell_.reserve(cells);
     pcount_.reserve(pillars + 1);
     run_start_.reserve(pillars);
     n_host_.reserve(1);
@@ -890,9 +947,6 @@ class NetworkGpu final : public NetworkGpuBase {
     pstats_dev_.reserve(kStatCount);
     iota_kernel<<<blocks_for(cap), kThreads, 0, stream_>>>(iota_.data(), cap);
     SCATTERCONV_CUDA_CHECK_LAUNCH("iota_kernel");
-    // The key of points past the frame or out of range is `cells`: its pillar is -1.
-    set_value_kernel<<<1, 1, 0, stream_>>>(pillar_of_cell_.data() + cells, -1);
-    SCATTERCONV_CUDA_CHECK_LAUNCH("set_value_kernel");
     size_t a = 0, b = 0, d = 0, e = 0;
     SCATTERCONV_CUDA_CHECK(cub::DeviceScan::ExclusiveSum(nullptr, a, is_first_.data(), first_rank_.data(), int(cap), stream_));
     SCATTERCONV_CUDA_CHECK(
@@ -908,7 +962,7 @@ class NetworkGpu final : public NetworkGpuBase {
 
   int key_bits() const {
     int bits = 1;
-    while ((int64_t(1) << bits) <= int64_t(geometry_.nx) * geometry_.ny) ++bits;  // keys go up to `cells`
+    while ((int64_t(1) << bits) <= int64_t(pcfg_.max_pillars)) ++bits;  // keys go up to max_pillars
     return bits;
   }
 
@@ -924,8 +978,7 @@ class NetworkGpu final : public NetworkGpuBase {
     SCATTERCONV_CUDA_CHECK(cudaMemsetAsync(pcount_.data(), 0, sizeof(int32_t) * size_t(max_pillars + 1), s));
     SCATTERCONV_CUDA_CHECK(cudaMemsetAsync(pstats_dev_.data(), 0, sizeof(int32_t) * kStatCount, s));
     points_cells_kernel<<<blocks_for(cap), kThreads, 0, s>>>(dev_points_.data(), n_dev_.data(), cap, geometry_,
-                                                             cell_of_.data(), keys_.data(), first_.data(),
-                                                             pstats_dev_.data());
+                                                             cell_of_.data(), first_.data(), pstats_dev_.data());
     SCATTERCONV_CUDA_CHECK_LAUNCH("points_cells_kernel");
     first_flags_kernel<<<blocks_for(cap), kThreads, 0, s>>>(cell_of_.data(), first_.data(), cap, is_first_.data());
     SCATTERCONV_CUDA_CHECK_LAUNCH("first_flags_kernel");
@@ -941,24 +994,23 @@ class NetworkGpu final : public NetworkGpuBase {
                                                               geometry_.nx, pil_coords_.data(), pillar_count_dev(),
                                                               pstats_dev_.data());
     SCATTERCONV_CUDA_CHECK_LAUNCH("number_cells_kernel");
-    dropped_points_kernel<<<blocks_for(cap), kThreads, 0, s>>>(cell_of_.data(), pillar_of_cell_.data(), cap,
-                                                               pstats_dev_.data());
-    SCATTERCONV_CUDA_CHECK_LAUNCH("dropped_points_kernel");
+    point_keys_kernel<<<blocks_for(cap), kThreads, 0, s>>>(cell_of_.data(), pillar_of_cell_.data(), cap, max_pillars,
+                                                           keys_.data(), pstats_dev_.data());
+    SCATTERCONV_CUDA_CHECK_LAUNCH("point_keys_kernel");
     tmp = pz_tmp_.capacity();
     SCATTERCONV_CUDA_CHECK(cub::DeviceRadixSort::SortPairs(pz_tmp_.data(), tmp, keys_.data(), sorted_keys_.data(),
                                                           iota_.data(), sorted_index_.data(), int(cap), 0, key_bits(),
                                                           s));
     // PillarizerCuda's kernels from here: ranks (keep the first max_points_per_pillar of each
     // pillar in arrival order), offsets, features.
-    gpu::kernels::ranks<<<blocks_for(cap), kThreads, 0, s>>>(reinterpret_cast<const int*>(sorted_keys_.data()),
-                                                             int(cap), pillar_of_cell_.data(),
-                                                             pcfg_.max_points_per_pillar, rank_.data(), pcount_.data(),
-                                                             run_start_.data());
-    SCATTERCONV_CUDA_CHECK_LAUNCH("ranks");
+    gpu::kernels::ranks_kernel<<<blocks_for(cap), kThreads, 0, s>>>(
+        reinterpret_cast<const int*>(sorted_keys_.data()), int(cap), PillarOfKey{max_pillars},
+        pcfg_.max_points_per_pillar, rank_.data(), pcount_.data(), run_start_.data());
+    SCATTERCONV_CUDA_CHECK_LAUNCH("ranks_kernel");
     tmp = pz_tmp_.capacity();
     SCATTERCONV_CUDA_CHECK(
         cub::DeviceScan::ExclusiveSum(pz_tmp_.data(), tmp, pcount_.data(), pil_offsets_.data(), max_pillars + 1, s));
-    gpu::kernels::features<<<blocks_for(max_pillars), kThreads, 0, s>>>(
+    gpu::kernels::features<<<gpu::kernels::features_blocks(max_pillars), 256, 0, s>>>(
         dev_points_.data(), sorted_index_.data(), run_start_.data(), pcount_.data(), pil_offsets_.data(),
         pil_coords_.data(), max_pillars, geometry_, pcfg_.use_intensity ? pcfg_.intensity_scale : 0.0,
         pt_features_.data());
@@ -974,7 +1026,7 @@ class NetworkGpu final : public NetworkGpuBase {
     scu::Context& ctx = *ctx_;
     cudaStream_t s = stream_;
     const int C = L_.pfn.out_channels, nf = L_.pfn.in_features;
-    const size_t pfn_smem = sizeof(float) * size_t(nf + 1) * C;
+    const PfnLaunch pfn = PfnLaunch::make(C, nf, pcfg_.max_points_per_pillar);
     const int64_t cap = pcfg_.max_pillars;
     const T* head_in = nullptr;
     int64_t head_rows = 0;
@@ -983,9 +1035,10 @@ class NetworkGpu final : public NetworkGpuBase {
     SCATTERCONV_CUDA_CHECK(cudaMemsetAsync(frame_counts_.data() + kOverflow, 0, sizeof(int32_t), s));
     if (dense()) {
       SCATTERCONV_CUDA_CHECK(cudaMemsetAsync(dense_in_.data.data(), 0, sizeof(T) * size_t(dense_in_.size()), s));
-      pfn_kernel<T><<<blocks_for(cap * C), kThreads, pfn_smem, s>>>(
+      pfn_kernel<T><<<pfn.blocks(cap), pfn.threads(C), pfn.smem, s>>>(
           pil_coords_.data(), pil_offsets_.data(), pt_features_.data(), dense_pillars_.data(), cap, pfn_w_.data(),
-          pfn_b_.data(), C, nf, dense_in_.data.data(), nullptr, L_.input_width);
+          pfn_b_.data(), C, nf, pfn.pillars_per_block, pfn.stage_rows, dense_in_.data.data(), nullptr,
+          L_.input_width);
       SCATTERCONV_CUDA_CHECK_LAUNCH("pfn_kernel");
       const scu::DeviceDenseTensor<T>* in = &dense_in_;
       scu::DeviceDenseTensor<T>* bufs[2] = {&dense_a_, &dense_b_};
@@ -1015,9 +1068,10 @@ class NetworkGpu final : public NetworkGpuBase {
       head_rows = dense_cat_.pixels();
       head_count = dense_count_.data();
     } else {
-      pfn_kernel<T><<<blocks_for(cap * C), kThreads, pfn_smem, s>>>(
+      pfn_kernel<T><<<pfn.blocks(cap), pfn.threads(C), pfn.smem, s>>>(
           pil_coords_.data(), pil_offsets_.data(), pt_features_.data(), input_.count.data(), cap, pfn_w_.data(),
-          pfn_b_.data(), C, nf, input_.features.data(), input_.coords.data(), 0);
+          pfn_b_.data(), C, nf, pfn.pillars_per_block, pfn.stage_rows, input_.features.data(),
+          input_.coords.data(), 0);
       SCATTERCONV_CUDA_CHECK_LAUNCH("pfn_kernel");
       const Tensor* in = &input_;
       Tensor* bufs[2] = {&a_, &b_};

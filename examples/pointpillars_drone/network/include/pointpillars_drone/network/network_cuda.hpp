@@ -53,6 +53,9 @@ enum class PillarizerMode {
              // synchronise and allocate their scratch), then the network
 };
 
+// cuda::Algo, named here so that this header needs no CUDA one.
+enum class ConvAlgo { automatic, tiled, gather_gemm, gemm_scatter };
+
 struct CudaNetworkOptions {
   Precision precision = Precision::fp32;
   // true: the network is captured into a CUDA graph at the first frame and replayed (site
@@ -76,6 +79,9 @@ struct CudaNetworkOptions {
   // branch). The same kernels on the same data: the same outputs. Measured against false in
   // docs/network.md; off by default until it is.
   bool overlap_upsamples = false;
+  // The library's path for every conv of the sparse backbone and head (cuda::Context::algo):
+  // automatic picks per layer (docs/cuda.md); the others force one, to measure a choice.
+  ConvAlgo conv_algo = ConvAlgo::automatic;
   int device = 0;  // CUDA device ordinal
 };
 

@@ -7,8 +7,9 @@
 //   3. points stable-sorted by cell: each point's rank in its pillar in arrival order; the
 //      first max_points_per_pillar are kept;
 //   4. admitted cells in raster order (a scan over the grid), per-pillar counts and offsets;
-//   5. per pillar, the mean of its kept points summed in arrival order in double (one thread a
-//      pillar, so the sum is the CPU's to the bit); per kept point, its nine features.
+//   5. per pillar, the mean of its kept points summed one by one in arrival order in double (one
+//      warp a pillar, its lanes loading the points at once: the sum is the CPU's to the bit);
+//      per kept point, its nine features.
 //
 // Sizing the outputs needs the pillar and point counts on the host: run() synchronises the
 // stream once, after step 4.
@@ -78,47 +79,66 @@ __global__ void number_pillars(const int* admitted_cells, int pillars, int nx, i
   coords[2 * p + 1] = c % nx;
 }
 
-// For the points sorted by (cell, arrival): rank within the cell, count per pillar, and where
-// each pillar's run of points starts.
-__global__ void ranks(const int* sorted_cell, int m, const int* pillar_of_cell, int max_points, int* rank,
-                      int* count, int* run_start) {
+// For the points sorted by (key, arrival): rank within the key's run, count per pillar, and
+// where each pillar's run of points starts. The key is a cell (pillar_of(key) =
+// pillar_of_cell[key]) or, in the CUDA network's in-graph pillarizer, the pillar itself; a key
+// whose pillar is < 0 (dropped, out of range) is counted nowhere.
+struct PillarOfCell {
+  const int* pillar_of_cell;
+  __device__ int operator()(int key) const { return pillar_of_cell[key]; }
+};
+template <class PillarOf>
+__global__ void ranks_kernel(const int* sorted_key, int m, PillarOf pillar_of, int max_points, int* rank,
+                             int* count, int* run_start) {
   const int k = blockIdx.x * blockDim.x + threadIdx.x;
   if (k >= m) return;
-  const int c = sorted_cell[k];
-  // The run of this cell starts at the first k' <= k with the same cell: walk back at most
+  const int c = sorted_key[k];
+  // The run of this key starts at the first k' <= k with the same key: walk back at most
   // max_points steps to decide whether this point is kept (later ones need not know exactly).
   int start = k, steps = 0;
-  while (start > 0 && sorted_cell[start - 1] == c && steps < max_points) {
+  while (start > 0 && sorted_key[start - 1] == c && steps < max_points) {
     --start;
     ++steps;
   }
-  const bool head = start == 0 || sorted_cell[start - 1] != c;
+  const bool head = start == 0 || sorted_key[start - 1] != c;
   const int r = head ? k - start : max_points;  // >= max_points: not kept
   rank[k] = r;
-  const int p = pillar_of_cell[c];
+  const int p = pillar_of(c);
   if (p >= 0 && r < max_points) {
     atomicAdd(&count[p], 1);
     if (r == 0) run_start[p] = k;
   }
 }
 
+// One warp per pillar (launch pillars x 32 threads: features_blocks): lane j loads point j of
+// each 32, all at once (one thread walking a pillar's points was a chain of dependent loads,
+// and the fullest pillar set the kernel's time); the sums still add the points one by one in
+// arrival order, each lane adding every point it is handed by shuffle, so that every lane holds
+// the CPU's double sum to the bit; then each lane writes the features of its points.
+constexpr int kFeatureWarpThreads = 32;
 __global__ void features(const float4* points, const int* sorted_index, const int* run_start,
                          const int* count, const int* offsets, const int* coords, int pillars, Geometry g,
                          double intensity_scale, float* out) {
-  const int p = blockIdx.x * blockDim.x + threadIdx.x;
-  if (p >= pillars) return;
+  const int lane = threadIdx.x % kFeatureWarpThreads;
+  const int64_t p = (int64_t(blockIdx.x) * blockDim.x + threadIdx.x) / kFeatureWarpThreads;
+  if (p >= pillars) return;  // the whole warp
   const int s = run_start[p], n = count[p];
+  if (n == 0) return;
   double sx = 0, sy = 0, sz = 0;  // in arrival order, as the CPU sums
-  for (int j = 0; j < n; ++j) {
-    const float4 q = points[sorted_index[s + j]];
-    sx = __dadd_rn(sx, double(q.x));
-    sy = __dadd_rn(sy, double(q.y));
-    sz = __dadd_rn(sz, double(q.z));
+  for (int j0 = 0; j0 < n; j0 += kFeatureWarpThreads) {
+    float4 q = make_float4(0.f, 0.f, 0.f, 0.f);
+    if (j0 + lane < n) q = points[sorted_index[s + j0 + lane]];
+    const int m = min(kFeatureWarpThreads, n - j0);
+    for (int k = 0; k < m; ++k) {
+      sx = __dadd_rn(sx, double(__shfl_sync(0xffffffffu, q.x, k)));
+      sy = __dadd_rn(sy, double(__shfl_sync(0xffffffffu, q.y, k)));
+      sz = __dadd_rn(sz, double(__shfl_sync(0xffffffffu, q.z, k)));
+    }
   }
   const double mx = __ddiv_rn(sx, n), my = __ddiv_rn(sy, n), mz = __ddiv_rn(sz, n);
   const double cx = __dadd_rn(g.x0, __dmul_rn(coords[2 * p + 1] + 0.5, g.px));
   const double cy = __dadd_rn(g.y0, __dmul_rn(coords[2 * p] + 0.5, g.py));
-  for (int j = 0; j < n; ++j) {
+  for (int j = lane; j < n; j += kFeatureWarpThreads) {
     const float4 q = points[sorted_index[s + j]];
     const double x = q.x, y = q.y, z = q.z;
     float* f = out + size_t(offsets[p] + j) * kPointFeatures;
@@ -132,6 +152,10 @@ __global__ void features(const float4* points, const int* sorted_index, const in
     f[7] = float(__dsub_rn(x, cx));
     f[8] = float(__dsub_rn(y, cy));
   }
+}
+// Blocks of 256 threads for `features` over `pillars` pillars (8 pillars a block).
+inline unsigned features_blocks(int64_t pillars) {
+  return unsigned((pillars * kFeatureWarpThreads + 255) / 256);
 }
 
 struct IsOccupied {
@@ -231,9 +255,9 @@ class PillarizerCuda {
     count_.assign(size_t(pillars), 0);
     run_start_.resize(size_t(pillars));
     if (in_range > 0) {
-      kernels::ranks<<<blocks(in_range), kThreads, 0, stream>>>(raw(sorted_cell_), in_range, raw(pillar_of_cell_),
-                                                                cfg_.max_points_per_pillar, raw(rank_), raw(count_),
-                                                                raw(run_start_));
+      kernels::ranks_kernel<<<blocks(in_range), kThreads, 0, stream>>>(
+          raw(sorted_cell_), in_range, kernels::PillarOfCell{raw(pillar_of_cell_)}, cfg_.max_points_per_pillar,
+          raw(rank_), raw(count_), raw(run_start_));
       SCATTERCONV_CUDA_CHECK_LAUNCH("ranks");
     }
     out.offsets.resize(size_t(pillars) + 1);
@@ -254,7 +278,7 @@ class PillarizerCuda {
     // 5. Features.
     out.features.resize(size_t(used) * kPointFeatures);
     if (pillars > 0) {
-      kernels::features<<<blocks(pillars), kThreads, 0, stream>>>(
+      kernels::features<<<kernels::features_blocks(pillars), 256, 0, stream>>>(
           points, raw(sorted_index_), raw(run_start_), raw(count_), raw(out.offsets), raw(out.coords), pillars, g_,
           cfg_.use_intensity ? cfg_.intensity_scale : 0.0, raw(out.features));
       SCATTERCONV_CUDA_CHECK_LAUNCH("features");
