@@ -90,6 +90,18 @@ TEST_CASE("drone-detect prints the detector's detections of every frame", "[dron
     }
   }
   REQUIRE(total > 0);  // a random model over these frames does fire
+
+  // --cluster-min-points reaches the refinement: no cluster holds a million returns, so every
+  // box is dropped as unsupported.
+  const std::string none_path = work + "/none.jsonl";
+  const std::string none_cmd = std::string(DRONE_DETECT_EXE) + " --weights " + dir +
+                               "/model.safetensors --score-threshold 0.2 --cluster-min-points 1000000 --output " +
+                               none_path + " " + las_path + " 2> " + work + "/stderr_none.txt";
+  REQUIRE(std::system(none_cmd.c_str()) == 0);
+  std::ifstream none_in(none_path);
+  int none_lines = 0;
+  while (std::getline(none_in, line)) ++none_lines;
+  CHECK(none_lines == 0);
 }
 
 TEST_CASE("drone-detect rejects bad arguments and bad files with a message", "[drone_detect]") {
@@ -116,6 +128,8 @@ TEST_CASE("drone-detect rejects bad arguments and bad files with a message", "[d
   usage_error("--weights w --cluster-ring-ratio -1 x.las", "--cluster-ring-ratio must be a finite number >= 0");
   usage_error("--weights w --cluster-extent nan x.las", "--cluster-extent");
   usage_error("--weights w --cluster-connect inf x.las", "--cluster-connect");
+  usage_error("--weights w --cluster-min-points 0 x.las", "--cluster-min-points must be a whole number >= 1");
+  usage_error("--weights w --cluster-min-points 2.5 x.las", "--cluster-min-points must be a whole number >= 1");
   r = run("--weights " + work + "/missing.safetensors x.las");
   REQUIRE(r.first == 1);
   REQUIRE_THAT(r.second, Catch::Matchers::Contains("missing.safetensors"));

@@ -58,6 +58,7 @@ options:
   --cluster-ring M      and the returns within M metres around its footprint at its height
                         number at most --cluster-ring-ratio R times its points (default M 0:
                         off; R 2)
+  --cluster-min-points N  a cluster holds at least N returns (default 3)
   --cluster-connect M   and the returns connected to it (chains of steps <= M metres through
                         the frame's returns) still span at most the --cluster-extent: not a
                         stripe of a wall, an edge or the ground (default 0.25; 0 turns it off)
@@ -166,6 +167,10 @@ int main(int argc, char** argv) {
       refine.ring_m = parse_numbers(a, value(), 1)[0];
     } else if (a == "--cluster-connect") {
       refine.connect_m = parse_numbers(a, value(), 1)[0];
+    } else if (a == "--cluster-min-points") {
+      const double n = parse_numbers(a, value(), 1)[0];
+      if (!(n >= 1 && n <= 1e6 && n == std::floor(n))) usage_error("--cluster-min-points must be a whole number >= 1");
+      refine.min_points = int(n);
     } else if (a == "--cluster-ring-ratio") {
       refine.ring_ratio = parse_numbers(a, value(), 1)[0];
       if (!(refine.ring_ratio >= 0)) usage_error("--cluster-ring-ratio must be a finite number >= 0");
