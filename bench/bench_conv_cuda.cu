@@ -211,13 +211,14 @@ const char* type_name() {
 // ---- per-operator cases: the paper's setting ------------------------------------------------
 template <class T>
 void bench_op(benchmark::State& state, std::string op, int channels, scu::Algo algo, bool pipeline,
-              int k_chunk = 0, int stages = 0) {
+              int k_chunk = 0, int stages = 0, int groups = 0) {
   const bool half = std::is_same<T, __half>::value;
   scu::Context ctx(g_stream);
   ctx.algo = algo;
   ctx.tiled_pipeline = pipeline;
   ctx.tiled_k_chunk = k_chunk;
   ctx.tiled_stages = stages;
+  ctx.tiled_tap_groups = groups;
   ctx.site_count = scu::SiteCount::device;
   const auto host = scene(channels, false);
   auto in = scu::to_device(ctx, convert_tensor<T>(host));
@@ -251,7 +252,7 @@ void bench_op(benchmark::State& state, std::string op, int channels, scu::Algo a
   state.counters["pairs"] = double(pairs);
   report(state,
          op + " " + std::to_string(channels) + "ch " + type_name<T>() + " " +
-             (algo == scu::Algo::tiled       ? (k_chunk == 32 ? "tiled-k32" : stages == 2 ? "tiled-2stage" : pipeline ? "tiled" : "tiled-1stage")
+             (algo == scu::Algo::tiled       ? (k_chunk == 32 ? "tiled-k32" : stages == 2 ? "tiled-2stage" : groups == 1 ? "tiled-1group" : groups == 2 ? "tiled-2group" : pipeline ? "tiled" : "tiled-1stage")
               : algo == scu::Algo::gather_gemm ? "gather_gemm"
               : algo == scu::Algo::automatic   ? "automatic"
                                                : "gemm_scatter"),
@@ -769,6 +770,14 @@ void register_all() {
         [=](benchmark::State& s) { bench_op<__half>(s, "submanifold", c, scu::Algo::tiled, true, 0, 2); });
     reg("sparse/fp16/tiled-2stage/" + cs,
         [=](benchmark::State& s) { bench_op<__half>(s, "sparse", c, scu::Algo::tiled, true, 0, 2); });
+    // fp16 tiles with one and with two tap groups (the tiled rows let the host choose).
+    for (int g : {1, 2}) {
+      const std::string gn = g == 1 ? "tiled-1group/" : "tiled-2group/";
+      reg("submanifold/fp16/" + gn + cs,
+          [=](benchmark::State& s) { bench_op<__half>(s, "submanifold", c, scu::Algo::tiled, true, 0, 0, g); });
+      reg("sparse/fp16/" + gn + cs,
+          [=](benchmark::State& s) { bench_op<__half>(s, "sparse", c, scu::Algo::tiled, true, 0, 0, g); });
+    }
     reg("im2col/fp32/" + cs, [=](benchmark::State& s) { bench_im2col<float>(s, c); });
     reg("im2col/fp16/" + cs, [=](benchmark::State& s) { bench_im2col<__half>(s, c); });
 #if defined(SCATTERCONV_BENCH_CUDNN)

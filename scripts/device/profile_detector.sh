@@ -31,11 +31,11 @@ quick=${PROFILE_QUICK:-0}
 build=/tmp/cudabuild
 if [ "$quick" = 1 ]; then  # configure, then only the tests and the detector's benchmark
   OUT=/tmp/ra bash scripts/device/run_all.sh configure > /tmp/ra_build.txt 2>&1
-  ninja -C $build -j16 test_network_cuda test_cuda_ops test_pillarizer_cuda bench_detector_cuda >> /tmp/ra/build.log 2>&1 \
+  ninja -C $build -j16 test_network_cuda test_cuda_ops test_scan test_pillarizer_cuda bench_detector_cuda >> /tmp/ra/build.log 2>&1 \
     || echo "profile_detector.sh: the tests or the benchmark did not build"
 else
   OUT=/tmp/ra bash scripts/device/run_all.sh build > /tmp/ra_build.txt 2>&1
-  ninja -C $build -j16 test_network_cuda test_cuda_ops test_pillarizer_cuda >> /tmp/ra/build.log 2>&1 || echo "profile_detector.sh: the tests did not build"
+  ninja -C $build -j16 test_network_cuda test_cuda_ops test_scan test_pillarizer_cuda >> /tmp/ra/build.log 2>&1 || echo "profile_detector.sh: the tests did not build"
 fi
 tail -3 /tmp/ra_build.txt
 cp /tmp/ra/build.log "$OUT/" 2>/dev/null
@@ -44,11 +44,13 @@ export LD_LIBRARY_PATH=$(pwd)/.devdeps/lib/x86_64-linux-gnu:${LD_LIBRARY_PATH:-}
 # The CUDA tests first (they check what the timings below run): operators, then the network.
 timeout 120 $build/tests_cuda/test_cuda_ops > /tmp/ops.log 2>&1
 echo "test_cuda_ops rc=$?: $(grep -E 'All tests passed|test cases' /tmp/ops.log | tail -1)"
+timeout 60 $build/tests_cuda/test_scan > /tmp/scan.log 2>&1
+echo "test_scan rc=$?: $(grep -E 'All tests passed|test cases' /tmp/scan.log | tail -1)"
 timeout 60 $build/test_pillarizer_cuda > /tmp/pil.log 2>&1
 echo "test_pillarizer_cuda rc=$?: $(grep -E 'All tests passed|test cases' /tmp/pil.log | tail -1)"
 timeout 240 $build/test_network_cuda "[cuda]" > /tmp/net.log 2>&1
 echo "test_network_cuda rc=$?: $(grep -E 'All tests passed|test cases' /tmp/net.log | tail -1)"
-cat /tmp/ops.log /tmp/pil.log /tmp/net.log > "$OUT/tests.log"
+cat /tmp/ops.log /tmp/scan.log /tmp/pil.log /tmp/net.log > "$OUT/tests.log"
 grep -E "FAILED|failed" "$OUT/tests.log" | head -20
 cat > /tmp/kernels_md.py <<'EOF'
 import csv, io, re, sys, collections

@@ -7,8 +7,10 @@
 # the two benchmarks (for scripts that run them their own way); `configure`: only configures.
 # .devdeps (Eigen, Catch2, Google Benchmark, nlohmann-json) is made here: bash scripts/device/devdeps.sh
 # $OUT holds at most 8 files (what the device tool brings back): env.txt, build.log (configure
-# and build), tests.log, tests_pillarizer.log, bench.json, bench.log, network.log (the network
-# test and the detector benchmark), bench_detector_cuda.json.
+# and build), tests.log (test_cuda_ops and test_scan, their whole output), tests_pillarizer.log,
+# bench.json, bench.log, network.log (the network test and the detector benchmark),
+# bench_detector_cuda.json. Each test binary runs under `timeout` and its exit status is printed
+# (124: timed out) and in the summary.
 set -uo pipefail
 what=${1:-all}
 filter=${2:-.}
@@ -49,21 +51,44 @@ cmake -S scripts/device/superbuild -B $build -G Ninja -DCMAKE_BUILD_TYPE=Release
   || { tail -30 "$OUT/build.log"; exit 1; }
 grep -i cudnn "$OUT/build.log"
 case "$what" in
-  tests) targets="test_cuda_ops test_pillarizer_cuda test_network_cuda" ;;
+  tests) targets="test_cuda_ops test_scan test_pillarizer_cuda test_network_cuda" ;;
   bench) targets="bench_conv_cuda bench_detector_cuda" ;;
   network) targets="test_network_cuda bench_detector_cuda" ;;
   build) targets="bench_conv_cuda bench_detector_cuda" ;;
   configure) echo "configured $build"; exit 0 ;;
-  *) targets="test_cuda_ops test_pillarizer_cuda test_network_cuda bench_conv_cuda bench_detector_cuda" ;;
+  *) targets="test_cuda_ops test_scan test_pillarizer_cuda test_network_cuda bench_conv_cuda bench_detector_cuda" ;;
 esac
 ninja -C $build -j 16 $targets >> "$OUT/build.log" 2>&1 || { grep -B2 -A10 error "$OUT/build.log" | head -60; exit 1; }
 echo "build: $(( $(date +%s) - t0 )) s"
 summary=""
+# run_test LABEL LOG LIMIT BINARY [ARGS]: a test binary under `timeout` (a kernel that waits on
+# other blocks, as scan.cuh's look-back does, hangs when it is wrong: the limit keeps one hang
+# from eating the whole device call and its logs). Its whole output is appended to LOG (a
+# failure's report can be long, and the seed and device lines come first), its exit status
+# (124: timed out) is printed and joins the summary. The output stays in /tmp/t_LABEL.log for
+# the caller to show.
+run_test() {
+  local label=$1 log=$2 limit=$3 rc
+  shift 3
+  timeout -k 10 "$limit" "$@" > "/tmp/t_$label.log" 2>&1
+  rc=$?
+  { echo "## $label: $* (rc=$rc)"; cat "/tmp/t_$label.log"; } >> "$log"
+  if [ "$rc" = 124 ] || [ "$rc" = 137 ]; then
+    echo "$label rc=$rc: timed out after $limit s" | tee -a "$log"
+  else
+    echo "$label rc=$rc"
+  fi
+  summary="${summary:+$summary; }$label rc=$rc: $(grep -E 'All tests passed|test cases' "/tmp/t_$label.log" | tail -1)"
+}
 if [ "$what" = tests ] || [ "$what" = all ]; then
-  $build/tests_cuda/test_cuda_ops 2>&1 | tee "$OUT/tests.log" | tail -40
-  summary="tests: $(grep -E 'All tests passed|test cases' "$OUT/tests.log" | tail -1)"
-  $build/test_pillarizer_cuda 2>&1 | tee "$OUT/tests_pillarizer.log" | tail -20
-  summary="$summary; pillarizer: $(grep -E 'All tests passed|test cases' "$OUT/tests_pillarizer.log" | tail -1)"
+  : > "$OUT/tests.log"
+  : > "$OUT/tests_pillarizer.log"
+  run_test test_cuda_ops "$OUT/tests.log" 150 $build/tests_cuda/test_cuda_ops
+  tail -40 /tmp/t_test_cuda_ops.log
+  run_test test_scan "$OUT/tests.log" 60 $build/tests_cuda/test_scan
+  tail -20 /tmp/t_test_scan.log
+  run_test test_pillarizer_cuda "$OUT/tests_pillarizer.log" 60 $build/test_pillarizer_cuda
+  tail -20 /tmp/t_test_pillarizer_cuda.log
 fi
 if [ "$what" != bench ] && [ "$what" != build ]; then
   # The CUDA network against the CPU one; the PyTorch parity fixture too when this machine's
@@ -75,8 +100,9 @@ if [ "$what" != bench ] && [ "$what" != build ]; then
   else
     echo "parity fixture not written (python3 -m ppdrone.parity_dump failed): $(tail -1 /tmp/parity_dump.log)"
   fi
-  $build/test_network_cuda "[cuda]" 2>&1 | tee "$OUT/network.log" | grep -E "^(fp32|fp16|detections|parity|device|CUDA)|passed|failed|FAILED" | tail -60
-  summary="$summary; network: $(grep -E 'All tests passed|test cases' "$OUT/network.log" | tail -1)"
+  : > "$OUT/network.log"
+  run_test test_network_cuda "$OUT/network.log" 240 $build/test_network_cuda "[cuda]"
+  grep -E "^(fp32|fp16|detections|parity|device|CUDA)|passed|failed|FAILED" /tmp/t_test_network_cuda.log | tail -60
 fi
 if [ "$what" = bench ] || [ "$what" = all ] || [ "$what" = network ]; then
   $build/pointpillars_drone/detector/bench_detector_cuda --json "$OUT/bench_detector_cuda.json" \

@@ -7,11 +7,21 @@ if(NOT TARGET Catch2::Catch2)
   find_package(Catch2 2 REQUIRED)
 endif()
 
-add_executable(test_cuda_ops test_cuda_ops.cu)
-target_link_libraries(test_cuda_ops PRIVATE scatterconv::cuda Catch2::Catch2)
-target_compile_features(test_cuda_ops PRIVATE cxx_std_17 cuda_std_17)
-# Eigen (pulled in by the CPU reference) trips nvcc's constexpr / defaulted-function notes.
-target_compile_options(test_cuda_ops PRIVATE
-  $<$<COMPILE_LANGUAGE:CUDA>:-diag-suppress=20012,20013,20015>)
-add_test(NAME test_cuda_ops COMMAND test_cuda_ops)
-set_tests_properties(test_cuda_ops PROPERTIES SKIP_RETURN_CODE 77 LABELS cuda)
+# One Catch2 test binary per file, all built and registered alike.
+function(scatterconv_cuda_test name)
+  add_executable(${name} ${name}.cu)
+  target_link_libraries(${name} PRIVATE scatterconv::cuda Catch2::Catch2)
+  target_compile_features(${name} PRIVATE cxx_std_17 cuda_std_17)
+  # Eigen (pulled in by the CPU reference) trips nvcc's constexpr / defaulted-function notes.
+  target_compile_options(${name} PRIVATE
+    $<$<COMPILE_LANGUAGE:CUDA>:-diag-suppress=20012,20013,20015>)
+  add_test(NAME ${name} COMMAND ${name})
+  # A bug in a kernel that waits on other blocks (scan.cuh's look-back) is a hang, not a
+  # failure: the limit turns it into a failed test instead of a stalled ctest.
+  set_tests_properties(${name} PROPERTIES SKIP_RETURN_CODE 77 LABELS cuda TIMEOUT 300)
+endfunction()
+
+# The operators against the CPU backend.
+scatterconv_cuda_test(test_cuda_ops)
+# scan.cuh's single-pass scan with a fused epilogue (scan_apply) against std::exclusive_scan.
+scatterconv_cuda_test(test_scan)

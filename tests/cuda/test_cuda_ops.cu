@@ -14,6 +14,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <iterator>
 #include <random>
 #include <set>
 #include <string>
@@ -22,6 +23,8 @@
 
 #include <scatterconv/cuda/scatterconv_cuda.cuh>
 #include <scatterconv/scatterconv.hpp>
+
+#include "cuda_test_main.hpp"
 
 // No `using namespace scatterconv;` at file scope: it would make `cuda` ambiguous with
 // libcu++'s ::cuda in the code nvcc generates for CUB's kernels.
@@ -32,8 +35,16 @@ using sc::SparseTensor;
 
 namespace {
 
+// SCATTERCONV_TEST_SEED, else a random seed, printed before the first draw. One stream feeds
+// the cases in file order, so a seed replays a failure when the same cases run (the capacity
+// cases reseed below, so that they replay alone).
 std::mt19937& rng() {
-  static std::mt19937 g(20240611u);
+  static std::mt19937 g([] {
+    const char* env = std::getenv("SCATTERCONV_TEST_SEED");
+    const uint32_t v = env ? uint32_t(std::strtoul(env, nullptr, 10)) : std::random_device{}();
+    std::printf("cuda ops tests seed: %u (replay: SCATTERCONV_TEST_SEED=%u with the same test cases)\n", v, v);
+    return v;
+  }());
   return g;
 }
 int uniform_int(int lo, int hi) { return std::uniform_int_distribution<int>(lo, hi)(rng()); }
@@ -227,6 +238,60 @@ void gpu_op(scu::Context& ctx, Op op, const scu::DeviceSparseTensor<T>& in, cons
   }
 }
 
+// The variants compare_op runs: an algorithm and the options it sets, 0 for the host's choice
+// (k: 64 input channels a step from 64 on; st: 3 stages where they fit; G: two tap groups on
+// short grids where the loads are 16-byte, so on most of these small grids).
+struct Variant {
+  scu::Algo algo;
+  bool half_only;  // options of the __half tile kernel only
+  bool pipeline;   // Context::tiled_pipeline
+  int k_chunk;     // Context::tiled_k_chunk
+  int stages;      // Context::tiled_stages
+  int tap_groups;  // Context::tiled_tap_groups
+  bool fused;      // Context::fused_gemm_epilogue
+  const char* what;
+};
+// Variants 5-9 pin one tap group, so that the one-group pipelined kernel with 16-byte loads,
+// what production takes on every grid of 2 blocks per multiprocessor or more, stays covered for
+// each step and stage choice; 10 and 12 force two. (Numbers as in earlier logs: 12 came last.)
+constexpr Variant kVariants[] = {
+    //        algo                     half   pipe   k   st  G  fused what
+    /*  0 */ {scu::Algo::gemm_scatter, false, true,  0,  0, 0, true,  "gemm_scatter"},
+    /*  1 */ {scu::Algo::tiled,        false, true,  0,  0, 0, true,  "tiled, the host's choices"},
+    /*  2 */ {scu::Algo::tiled,        false, false, 0,  0, 0, true,  "tiled, single-stage"},
+    /*  3 */ {scu::Algo::gather_gemm,  false, true,  0,  0, 0, true,  "gather_gemm, fused epilogue"},
+    /*  4 */ {scu::Algo::automatic,    false, true,  0,  0, 0, true,  "automatic"},
+    /*  5 */ {scu::Algo::tiled,        true,  true,  64, 0, 1, true,  "64 channels a step, one group"},
+    /*  6 */ {scu::Algo::tiled,        true,  false, 64, 0, 1, true,  "single-stage, 64 channels a step"},
+    /*  7 */ {scu::Algo::tiled,        true,  true,  32, 2, 1, true,  "2 stages, 32 channels a step, one group"},
+    /*  8 */ {scu::Algo::tiled,        true,  true,  64, 2, 1, true,  "2 stages, 64 channels a step, one group"},
+    /*  9 */ {scu::Algo::tiled,        true,  true,  0,  0, 1, true,  "one group, the host's step and stages"},
+    /* 10 */ {scu::Algo::tiled,        true,  true,  64, 0, 2, true,  "two groups, 64 channels a step asked"},
+    /* 11 */ {scu::Algo::gather_gemm,  false, true,  0,  0, 0, false, "gather_gemm, cuBLAS + epilogue kernel"},
+    /* 12 */ {scu::Algo::tiled,        true,  true,  32, 2, 2, true,  "two groups, 2 stages, 32 channels a step"},
+};
+
+// Whether a __half layer with tiled_tap_groups = 2 must launch two tap groups: it takes the
+// tiled kernel (not the one-to-one one), pipelined, with 16-byte loads (every buffer here comes
+// from cudaMalloc) and the short tile over the rows launched. The conditions of docs/cuda.md,
+// written out again, so that a host that stops choosing two groups fails here.
+bool must_take_two_groups(const scu::Context& ctx, Op op, const Conv2dParams& p, int cin, int cout,
+                          int64_t rows) {
+  const auto dir = op == Op::transposed ? sc::ConvDirection::transposed : sc::ConvDirection::forward;
+  const auto g = sc::TapGeometry::make(p, 1, 1, dir);  // the output grid plays no part in the path
+  const bool tiled =
+      scu::detail::choose_path<__half>(ctx, g, cin, cout, op == Op::submanifold) == scu::detail::Path::tiled;
+  return tiled && ctx.tiled_pipeline && cin % 8 == 0 && cout % 8 == 0 && rows > 0 &&
+         !scu::detail::tiled_f16_tall(ctx, rows, cout);
+}
+
+// Whether gather_gemm must take cuBLASLt's fused epilogue: sm_80 and up, every operand's rows
+// 16-byte multiples (elsewhere the heuristic's answer is cuBLASLt's business, and the unfused
+// fallback is checked for its result like any path).
+bool must_fuse(const scu::Context& ctx, int cin, int cout, int64_t rows) {
+  return ctx.compute_capability() >= 80 && cin % 8 == 0 && cout % 8 == 0 && rows > 0;
+}
+
 // One configuration: CPU reference vs GPU for every algorithm and site-count mode.
 template <class T>
 void compare_op(scu::Context& ctx, Op op, SparseTensor<float> in, int cout, const Conv2dParams& p,
@@ -242,38 +307,53 @@ void compare_op(scu::Context& ctx, Op op, SparseTensor<float> in, int cout, cons
   const DeviceArray<T> dw(w), db(bias);
   auto din = scu::to_device(ctx, convert<T>(in));
   const bool half = std::is_same<T, __half>::value;
-  for (int variant = 0; variant < (half ? 9 : 5); ++variant)
+  for (int variant = 0; variant < int(std::size(kVariants)); ++variant)
     for (auto count : {scu::SiteCount::host, scu::SiteCount::device}) {
-      // 0: gemm_scatter, 1: tiled (pipelined), 2: tiled single-stage, 3: gather_gemm,
-      // 4: automatic; __half only: 5, 6: tiled pipelined and single-stage with 64 input
-      // channels per step (automatic takes 64 only from 64 input channels on); 7, 8: pipelined
-      // with 2 shared stages (1, 5 take 3 where they fit), 32 and 64 channels per step
-      const auto algo = variant == 0   ? scu::Algo::gemm_scatter
-                        : variant == 3 ? scu::Algo::gather_gemm
-                        : variant == 4 ? scu::Algo::automatic
-                                       : scu::Algo::tiled;
-      ctx.tiled_pipeline = variant != 2 && variant != 6;
-      ctx.tiled_k_chunk = variant == 5 || variant == 6 || variant == 8 ? 64 : variant == 7 ? 32 : 0;
-      ctx.tiled_stages = variant >= 7 ? 2 : 0;
-      INFO(op_name(op) << " variant " << variant << " count " << int(count) << " cin " << in.channels
-                       << " cout " << cout << " k " << p.kernel[0] << "x" << p.kernel[1] << " s "
-                       << p.stride[0] << "," << p.stride[1] << " p " << p.padding[0] << ","
+      const Variant& v = kVariants[variant];
+      if (!half && v.half_only) continue;
+      ctx.algo = v.algo;
+      ctx.site_count = count;
+      ctx.tiled_pipeline = v.pipeline;
+      ctx.tiled_k_chunk = v.k_chunk;
+      ctx.tiled_stages = v.stages;
+      ctx.tiled_tap_groups = v.tap_groups;
+      ctx.fused_gemm_epilogue = v.fused;
+      INFO(op_name(op) << " variant " << variant << " (" << v.what << ") count " << int(count) << " cin "
+                       << in.channels << " cout " << cout << " k " << p.kernel[0] << "x" << p.kernel[1]
+                       << " s " << p.stride[0] << "," << p.stride[1] << " p " << p.padding[0] << ","
                        << p.padding[1] << " d " << p.dilation[0] << "," << p.dilation[1] << " grid "
                        << in.batch << "x" << in.height << "x" << in.width << " sites "
                        << in.num_sites());
-      ctx.algo = algo;
-      ctx.site_count = count;
       scu::DeviceSparseTensor<T> out;
       gpu_op<T>(ctx, op, din, dw.get(), with_bias ? db.get() : nullptr, cout, p, relu, out);
       poison(out);
+      const uint64_t two_groups_before = ctx.ws.tiled_two_group_launches;
+      const uint64_t fused_before = ctx.ws.fused_gemm_calls;
       gpu_op<T>(ctx, op, din, dw.get(), with_bias ? db.get() : nullptr, cout, p, relu, out);
       check_same(scu::to_host(ctx, out), ref);
+      // The paths a variant asks for ran (the host may decline them silently, right either way),
+      // and none ran where the options rule it out.
+      const bool two_groups = ctx.ws.tiled_two_group_launches > two_groups_before;
+      const bool fused = ctx.ws.fused_gemm_calls > fused_before;
+      INFO("rows " << out.rows() << ", two tap groups " << two_groups << ", fused epilogue " << fused);
+      const bool may_split = half && v.pipeline && v.tap_groups != 1 &&
+                             (v.algo == scu::Algo::tiled || v.algo == scu::Algo::automatic);
+      if (!may_split) CHECK_FALSE(two_groups);
+      if (half && v.algo == scu::Algo::tiled && v.tap_groups == 2 &&
+          must_take_two_groups(ctx, op, p, in.channels, cout, out.rows()))
+        CHECK(two_groups);
+      const bool may_fuse = v.fused && (v.algo == scu::Algo::gather_gemm || v.algo == scu::Algo::automatic);
+      if (!may_fuse) CHECK_FALSE(fused);
+      if (v.algo == scu::Algo::gather_gemm && v.fused && must_fuse(ctx, in.channels, cout, out.rows()))
+        CHECK(fused);
     }
   ctx.algo = scu::Algo::automatic;
   ctx.site_count = scu::SiteCount::host;
   ctx.tiled_pipeline = true;
   ctx.tiled_k_chunk = 0;
   ctx.tiled_stages = 0;
+  ctx.tiled_tap_groups = 0;
+  ctx.fused_gemm_epilogue = true;
 }
 
 template <class T>
@@ -625,7 +705,7 @@ TEMPLATE_TEST_CASE("steady-state calls allocate nothing; a captured graph replay
 namespace {
 
 // The capacity cases draw from rng() reseeded with this: SCATTERCONV_TEST_SEED, else random;
-// printed. (They come last in the file, so the fixed-seed cases above keep their draws.)
+// printed. (They come last in the file and reseed, so they replay alone as well.)
 void reseed_for_capacity_tests() {
   static const uint32_t seed = [] {
     const char* env = std::getenv("SCATTERCONV_TEST_SEED");
@@ -894,16 +974,4 @@ TEMPLATE_TEST_CASE("a capped concat: exact when the union fits, flagged and clam
   }
 }
 
-int main(int argc, char** argv) {
-  int devices = 0;
-  const cudaError_t e = cudaGetDeviceCount(&devices);
-  if (e != cudaSuccess || devices == 0) {
-    std::printf("SKIPPED: no CUDA device (%s)\n",
-                e != cudaSuccess ? cudaGetErrorString(e) : "cudaGetDeviceCount returned 0");
-    return 77;
-  }
-  cudaDeviceProp prop;
-  cudaGetDeviceProperties(&prop, 0);
-  std::printf("device: %s (sm_%d%d)\n", prop.name, prop.major, prop.minor);
-  return Catch::Session().run(argc, argv);
-}
+int main(int argc, char** argv) { return scatterconv::cuda::testing::run_on_gpu(argc, argv); }

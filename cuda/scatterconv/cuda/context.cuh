@@ -1,9 +1,10 @@
-// cuda::Context: the stream, the cuBLAS handle and the reusable workspace of the operators.
+// cuda::Context: the stream, the cuBLAS and cuBLASLt handles and the reusable workspace of the
+// operators.
 //
 // Every operator enqueues its work on ctx.stream() and draws its scratch memory from the
-// context. Buffers only grow, so once a first call has sized them, later calls with the same or
-// smaller capacities allocate nothing and can be captured into a CUDA graph (with
-// site_count = SiteCount::device, see docs/cuda.md).
+// context. Buffers only grow, so once a first call has sized them (and made the cuBLASLt plans
+// of its shapes), later calls with the same or smaller capacities allocate nothing and can be
+// captured into a CUDA graph (with site_count = SiteCount::device, see docs/cuda.md).
 #pragma once
 
 #include <cublas_v2.h>
@@ -15,6 +16,7 @@
 
 #include "scatterconv/cuda/buffer.cuh"
 #include "scatterconv/cuda/error.cuh"
+#include "scatterconv/cuda/lt_gemm.cuh"
 
 namespace scatterconv::cuda {
 
@@ -64,6 +66,13 @@ struct Workspace {
   std::vector<std::unique_ptr<DeviceSiteIndex>> extra_index;  // sparse_concat inputs
   PinnedBuffer<int32_t> host_count;     // SiteCount::host: the count copied back
   DeviceBuffer<int32_t> site_total;     // SiteCount::host: a site pass's count before the capacity
+  LtGemms lt;                           // gather_gemm's fused GEMMs: cuBLASLt handle and plans
+  // Host-side counts of launches enqueued on paths the host may decline silently (the results
+  // are right either way), so that tests can tell that the path they ask for ran: tiled __half
+  // kernels with two tap groups, gather_gemm GEMMs with cuBLASLt's fused epilogue. A captured
+  // launch counts once, when captured.
+  uint64_t tiled_two_group_launches = 0;
+  uint64_t fused_gemm_calls = 0;
 };
 }  // namespace detail
 
@@ -85,6 +94,9 @@ class Context {
     ws.cublas.reserve(size_t(32) << 20);
     SCATTERCONV_CUBLAS_CHECK(cublasSetWorkspace(cublas_, ws.cublas.data(), ws.cublas.capacity()));
 #endif
+    // cuBLASLt's handle now, not on the first fused GEMM, which may come inside a graph capture
+    // (cublasLtCreate is no call to capture).
+    ws.lt.init();
     ws.host_count.reserve(1);
     ws.site_total.reserve(1);
   }
@@ -98,6 +110,11 @@ class Context {
   void set_stream(cudaStream_t s) {
     stream_ = s;
     SCATTERCONV_CUBLAS_CHECK(cublasSetStream(cublas_, s));
+#if defined(CUBLAS_VER_MAJOR) && CUBLAS_VER_MAJOR >= 12
+    // cublasSetStream resets the workspace to cuBLAS's own pool, which allocates (in a capture
+    // too): the fixed one again.
+    SCATTERCONV_CUBLAS_CHECK(cublasSetWorkspace(cublas_, ws.cublas.data(), ws.cublas.capacity()));
+#endif
   }
   void synchronize() const { SCATTERCONV_CUDA_CHECK(cudaStreamSynchronize(stream_)); }
   cublasHandle_t cublas() const { return cublas_; }
@@ -116,6 +133,20 @@ class Context {
   // tiled __half, pipelined: shared stages, 2 (loads one step ahead) or 3 (two steps ahead);
   // 0: 3 where they fit 48 KiB with the prologue, else 2
   int tiled_stages = 0;
+  // gather_gemm: bias, ReLU and the cast in cuBLASLt's GEMM epilogue (false, or where cuBLASLt
+  // has no algorithm or refuses it at run time, or the bias is not 16-byte aligned: a cuBLAS
+  // GEMM into fp32 and an epilogue kernel)
+  bool fused_gemm_epilogue = true;
+  // tiled __half: warp tiles per block that split its (tap, k-chunk) steps, 1 or 2 (tap groups,
+  // tiled.cuh). Two only with the pipelined kernel (tiled_pipeline), 16-byte loads (cin and cout
+  // multiples of 8, input and weights 16-byte aligned) and the short tile (the grid of 64-row
+  // blocks has fewer than 2 per multiprocessor), and where two groups' stages fit 48 KiB with
+  // the prologue: elsewhere a 2 is ignored (one group). 0: 2 where those hold, the grid of
+  // 32-row blocks has fewer than 2 per multiprocessor and the layer has at least 4 steps
+  // (taps x ceil(cin / 32)), else 1. The grid, so the choice, follows the rows launched over:
+  // an eager call over the exact count and a graph over the capacity can differ in it (and in
+  // the last bits of fp16 results: the fp32 sum order of the two groups).
+  int tiled_tap_groups = 0;
 
   detail::Workspace ws;  // scratch memory; public for the library's own headers
 

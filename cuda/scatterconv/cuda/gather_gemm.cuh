@@ -3,11 +3,12 @@
 // For every output row and tap the input row that reaches it (the tiled path's inverse map
 // through the input's site index) is copied into a gathered matrix G (out rows x taps Cin, zeros
 // where a tap reaches no input); then out = G W with W the HWIO weights read as one
-// (taps Cin) x Cout matrix, in fp32 (TF32 when allowed, tensor cores for half), and the
-// gemm_scatter epilogue adds bias, applies ReLU and casts. No atomics; each output's sum is one
-// GEMM dot product. It spends taps x the useful multiply-adds where few taps are active, but it
-// hands the multiply to cuBLAS at full tile efficiency, which is what fp32 layers with many
-// channels and few sites need (the FFMA tiles are latency-bound there; see docs/cuda.md).
+// (taps Cin) x Cout matrix, in fp32 (TF32 when allowed, tensor cores for half), with bias, ReLU
+// and the cast in cuBLASLt's epilogue (lt_gemm.cuh; else the gemm_scatter epilogue kernel).
+// No atomics; each output's sum is one GEMM dot product. It spends taps x the useful
+// multiply-adds where few taps are active, but it hands the multiply to cuBLAS at full tile
+// efficiency, which is what fp32 layers with many channels and few sites need (the FFMA tiles
+// are latency-bound there; see docs/cuda.md).
 #pragma once
 
 #include <cublas_v2.h>
@@ -87,10 +88,23 @@ void gather_gemm_conv(Context& ctx, const T* x, int cin, const DeviceSiteIndex& 
   SCATTERCONV_CUDA_CHECK_LAUNCH("gather_rows_kernel");
 
   // Column-major view: out^T (Cout x rows) = W^T (Cout x depth, ld Cout) * G^T (depth x rows).
-  ctx.ws.accum.reserve(size_t(out_rows * cout));
-  const float alpha = 1.f, beta = 0.f;
   cublasComputeType_t compute = CUBLAS_COMPUTE_32F;
   if (std::is_same<T, float>::value && ctx.allow_tf32) compute = CUBLAS_COMPUTE_32F_FAST_TF32;
+  // (A bias needs 16 bytes of alignment for the fused epilogue: else the unfused path.)
+  if (ctx.fused_gemm_epilogue && reinterpret_cast<uintptr_t>(bias) % 16 == 0) {
+    // Rows at or past the device count are computed and stored too (from gathered rows that
+    // the gather left alone): rows of out's buffer past its count, which no reader takes.
+    LtPlan& plan = ctx.ws.lt.plan(cout, int(out_rows), int(depth), Num<T>::cuda_type, compute, bias,
+                                  relu, ctx.ws.cublas.capacity(), weight, g, out);
+    // run() false: cuBLASLt refused the algorithm at run time (NOT_SUPPORTED, nothing enqueued);
+    // the plan is now unusable, and this call and later ones of its key take the unfused path.
+    if (plan.usable && ctx.ws.lt.run(plan, weight, g, bias, out, ctx.ws.cublas.data(), s)) {
+      ++ctx.ws.fused_gemm_calls;
+      return;
+    }
+  }
+  ctx.ws.accum.reserve(size_t(out_rows * cout));
+  const float alpha = 1.f, beta = 0.f;
   SCATTERCONV_CUBLAS_CHECK(cublasGemmEx(ctx.cublas(), CUBLAS_OP_N, CUBLAS_OP_N, cout,
                                         int(out_rows), int(depth), &alpha, weight,
                                         Num<T>::cuda_type, cout, g, Num<T>::cuda_type, int(depth),

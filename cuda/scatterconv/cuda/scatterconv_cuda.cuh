@@ -8,5 +8,6 @@
 #include "scatterconv/cuda/dense.cuh"
 #include "scatterconv/cuda/error.cuh"
 #include "scatterconv/cuda/ops.cuh"
+#include "scatterconv/cuda/scan.cuh"
 #include "scatterconv/cuda/sites.cuh"
 #include "scatterconv/cuda/tensor.cuh"

@@ -2,15 +2,14 @@
 // transposed convolution (0/1 mask over the output grid, exclusive scan, compaction), exactly
 // what the CPU's SiteIndex::mark / finish_marking compute, in the same raster order.
 //
-// The scan and the compaction are one kernel, a single-pass scan with decoupled look-back: each
-// block scans its tile of the mask, publishes the tile's sum, learns the sum of all tiles before
-// it from their published sums and prefixes, and compacts its tile at once. (It was CUB's
+// The scan and the compaction are one kernel, scan.cuh's single-pass scan with decoupled
+// look-back: each block scans its tile of the mask, publishes the tile's sum, learns the sum of
+// all tiles before it from their published sums and prefixes, and compacts its tile at once
+// (CompactSitesOp is the epilogue). (It was CUB's
 // DeviceScan, an init and a scan kernel, and then a compaction kernel: three launches a pass,
 // each a few microseconds of a frame whose passes are all small.) Nothing allocates or
 // synchronises the stream, so a pass can be captured into a CUDA graph.
 #pragma once
-
-#include <cub/block/block_scan.cuh>
 
 #include <algorithm>
 #include <climits>
@@ -20,6 +19,7 @@
 
 #include "scatterconv/conv_params.hpp"
 #include "scatterconv/cuda/context.cuh"
+#include "scatterconv/cuda/scan.cuh"
 #include "scatterconv/cuda/tensor.cuh"
 #include "scatterconv/detail/check.hpp"
 #include "scatterconv/tap_geometry.hpp"
@@ -59,97 +59,42 @@ __global__ void mark_reached_kernel(const int32_t* __restrict__ coords,
     mask[(int64_t(c[0]) * g.out_height + oy) * g.out_width + ox] = 1;
 }
 
-// The fused scan + compaction over `cells` mask entries, kScanThreads x kScanItems cells a
-// tile, one block a tile. Each cell becomes its row (the exclusive scan of the mask) or -1 in
+// The fused scan + compaction over `cells` mask entries (scan.cuh: one kernel, a single pass
+// with decoupled look-back). Each cell becomes its row (the exclusive scan of the mask) or -1 in
 // index, and each active cell's coords are written. Only the first `capacity` sites (raster
 // order) fit the output: the others get -1 in the index and no coords, the count is clamped to
 // the capacity and *overflow is set, so that no later kernel indexes past the output's buffers
 // and the caller learns the output is incomplete. total (optional) receives the unclamped count.
-//
-// Look-back: status[t] holds flag << 32 | value, flag 1 = value is tile t's sum, 2 = the sum of
-// tiles 0..t; 0 = not yet published (status is zeroed with the mask: begin_marks). One warp
-// reads 32 predecessors at a time, waits while any of them is unpublished, and adds the sums up
-// to the nearest inclusive prefix. A tile waits only on tiles before it, which the GPU started
-// no later than it: no deadlock.
-constexpr int kScanThreads = 256, kScanItems = 8, kScanTile = kScanThreads * kScanItems;
-
-inline int64_t scan_tiles(int64_t cells) { return (cells + kScanTile - 1) / kScanTile; }
-
-template <int = 0>
-__global__ void __launch_bounds__(kScanThreads)
-    scan_compact_sites_kernel(const int32_t* __restrict__ mask, int32_t* __restrict__ index,
-                              int64_t cells, int height, int width, int64_t capacity,
-                              int32_t* __restrict__ coords, int32_t* __restrict__ count,
-                              int32_t* __restrict__ total, int32_t* __restrict__ overflow,
-                              unsigned long long* status) {
-  using BlockScan = cub::BlockScan<int32_t, kScanThreads>;
-  __shared__ typename BlockScan::TempStorage scan_storage;
-  __shared__ int32_t s_prefix;
-  const int tile = blockIdx.x;
-  const int64_t first = int64_t(tile) * kScanTile + int64_t(threadIdx.x) * kScanItems;
-  int32_t m[kScanItems];
-  int32_t sum = 0;
-#pragma unroll
-  for (int i = 0; i < kScanItems; ++i) {
-    m[i] = first + i < cells ? mask[first + i] : 0;
-    sum += m[i];
-  }
-  int32_t before = 0, aggregate = 0;
-  BlockScan(scan_storage).ExclusiveSum(sum, before, aggregate);
-  if (threadIdx.x < 32) {
-    const unsigned lane = threadIdx.x, all = 0xffffffffu;
-    const auto publish = [&](unsigned long long flag, int32_t v) {
-      atomicExch(status + tile, flag << 32 | unsigned(v));
-    };
-    int32_t prefix = 0;
-    if (tile > 0) {
-      if (lane == 0) publish(1, aggregate);
-      int pred = tile - 1 - int(lane);  // lane 0: the nearest predecessor
-      while (true) {
-        // Off the start counts as an inclusive prefix of 0.
-        const unsigned long long word = pred >= 0 ? atomicOr(status + pred, 0ull) : 2ull << 32;
-        const unsigned flag = unsigned(word >> 32);
-        if (__any_sync(all, flag == 0)) continue;  // a predecessor has not published yet
-        const unsigned inclusive = __ballot_sync(all, flag == 2);
-        const unsigned stop = inclusive ? unsigned(__ffs(int(inclusive)) - 1) : 32u;
-        int32_t v = lane <= stop ? int32_t(unsigned(word)) : 0;
-#pragma unroll
-        for (int o = 16; o > 0; o /= 2) v += __shfl_down_sync(all, v, o);
-        prefix += __shfl_sync(all, v, 0);
-        if (inclusive) break;
-        pred -= 32;
-      }
-    }
-    if (lane == 0) {
-      publish(2, prefix + aggregate);
-      s_prefix = prefix;
-    }
-  }
-  __syncthreads();
-  int64_t row = int64_t(s_prefix) + before;
-  const int64_t plane = int64_t(height) * width;
-#pragma unroll
-  for (int i = 0; i < kScanItems; ++i) {
-    const int64_t k = first + i;
-    if (k >= cells) break;
-    if (m[i] && row < capacity) {
+// The scan's state (ticket, tile status words) is zeroed with the mask (begin_marks): every
+// pass is a fresh state's first launch, whatever its tile count.
+struct CompactSitesOp {
+  const int32_t* mask;
+  int32_t* index;
+  int64_t plane;  // height x width
+  int width;
+  int64_t capacity;
+  int32_t* coords;
+  int32_t* count;
+  int32_t* total;
+  int32_t* overflow;
+  __device__ int32_t value(int64_t k) const { return mask[k]; }
+  __device__ void apply(int64_t k, int32_t row, int32_t m) const {
+    if (m && row < capacity) {
       const int64_t yx = k % plane;
-      coords[3 * row] = int32_t(k / plane);
-      coords[3 * row + 1] = int32_t(yx / width);
-      coords[3 * row + 2] = int32_t(yx % width);
-      index[k] = int32_t(row);
+      coords[3 * int64_t(row)] = int32_t(k / plane);
+      coords[3 * int64_t(row) + 1] = int32_t(yx / width);
+      coords[3 * int64_t(row) + 2] = int32_t(yx % width);
+      index[k] = row;
     } else {
       index[k] = -1;
     }
-    row += m[i];
   }
-  if (tile == int(gridDim.x) - 1 && threadIdx.x == kScanThreads - 1) {
-    const int64_t n = row;  // the last thread's row after its cells: every site
+  __device__ void finish(int32_t n) const {
     *count = int32_t(n < capacity ? n : capacity);
-    if (total) *total = int32_t(n);
+    if (total) *total = n;
     if (overflow && n > capacity) *overflow = 1;
   }
-}
+};
 
 // Most outputs one input site can reach along one axis (an upper bound used for capacities).
 inline int64_t axis_reach(int k, int s, int d, ConvDirection dir) {
@@ -175,7 +120,8 @@ inline int64_t output_capacity(int64_t in_rows, int batch, const TapGeometry& g)
 
 inline void check_cells(const char* op, int64_t cells) {
   if (cells > INT_MAX)
-    scatterconv::detail::fail(op, "grid of ", cells, " cells is too large (int32 rows, CUB scan)");
+    scatterconv::detail::fail(op, "grid of ", cells,
+                              " cells is too large (int32 rows, scan.cuh's int32 prefix sums)");
 }
 
 }  // namespace detail
@@ -245,14 +191,16 @@ namespace detail {
 
 // Output-site passes: begin_marks clears the mask of an output grid, mark_reached marks what
 // an input's sites reach through g, finish_marks scans and compacts into index, out.coords and
-// out.count (at most out.capacity sites: see compact_sites_kernel; overflow and total are
+// out.count (at most out.capacity sites: see CompactSitesOp; overflow and total are
 // optional device ints). With SiteCount::host the unclamped count is copied back (one
 // synchronisation): out.num_sites and index.num_sites get it clamped to the capacity and it is
 // returned. With SiteCount::device both are -1 and so is the return value.
-// The mask's buffer also holds the scan's tile status words (after the mask, 8-byte aligned),
-// so that one memset clears both.
-inline size_t mask_ints(int64_t cells) { return size_t(cells + 1) / 2 * 2 + 2 * size_t(scan_tiles(cells)); }
-inline unsigned long long* scan_status(Context& ctx, int64_t cells) {
+// The mask's buffer also holds the scan's state (scan.cuh: a ticket and the tile status words,
+// after the mask, 8-byte aligned), so that one memset clears both.
+inline size_t mask_ints(int64_t cells) {
+  return size_t(cells + 1) / 2 * 2 + 2 * (1 + size_t(scan_tiles(cells)));
+}
+inline unsigned long long* scan_state(Context& ctx, int64_t cells) {
   return reinterpret_cast<unsigned long long*>(ctx.ws.mask.data() + size_t(cells + 1) / 2 * 2);
 }
 
@@ -279,10 +227,10 @@ int64_t finish_marks(Context& ctx, DeviceSiteIndex& index, DeviceSparseTensor<U>
   const bool host = ctx.site_count == SiteCount::host;
   if (host && !total) total = ctx.ws.site_total.data();
   if (cells > 0) {
-    scan_compact_sites_kernel<0><<<unsigned(scan_tiles(cells)), kScanThreads, 0, s>>>(
-        ctx.ws.mask.data(), index.grid.data(), cells, index.height, index.width, out.capacity,
-        out.coords.data(), out.count.data(), total, overflow, scan_status(ctx, cells));
-    SCATTERCONV_CUDA_CHECK_LAUNCH("scan_compact_sites_kernel");
+    const CompactSitesOp op{ctx.ws.mask.data(), index.grid.data(),
+                            int64_t(index.height) * index.width, index.width, out.capacity,
+                            out.coords.data(), out.count.data(), total, overflow};
+    launch_scan_apply(scan_state(ctx, cells), int(scan_tiles(cells)), cells, op, s);
   }
   const int64_t n = host ? read_count(ctx, total) : -1;
   out.num_sites = host ? std::min(n, out.capacity) : -1;

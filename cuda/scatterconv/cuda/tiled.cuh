@@ -7,7 +7,11 @@
 // accumulates the tile's products in registers (fp32 FFMA for float, tensor cores through WMMA
 // with fp32 accumulation for __half). Taps that reach none of the tile's outputs are skipped.
 // Bias, ReLU and the cast are applied once, when the tile is written. Each output sums its taps
-// in tap order, as on the CPU, so results do not depend on scheduling.
+// in a fixed order, so results do not depend on scheduling: tap order, as on the CPU, except for
+// __half with two tap groups, where each group sums its steps in order and the two fp32 partial
+// sums are added group 0 first. The number of groups follows the grid's size (tiled_conv below),
+// so an eager call launched over the exact site count and a graph launched over a capacity may
+// take different numbers and differ in the last bits; with the same number they agree bitwise.
 #pragma once
 
 #include <cuda_fp16.h>
@@ -227,16 +231,22 @@ __global__ void __launch_bounds__((BM / TM) * (BN / TN))
 // So 64 channels per step where there are 64 or more input channels (half the steps, twice the
 // bytes per load), and the steps' gathers issued STAGES - 1 steps ahead (cp.async), so that
 // that many are in flight while the tensor cores work.
-template <int WM, int WN, int FM, int FN, int BK, int STAGES>
-__global__ void __launch_bounds__(WM * WN * 32) tiled_conv_f16_kernel(TiledArgs<__half> a) {
+// G tap groups (1 or 2; 2 only pipelined with 16-byte loads): G copies of the warp tile in one
+// block, group g taking steps g, g + G, ... with its own stages; their fp32 tiles are added in
+// group order at the end. Where the grid has few blocks (all resident at once, one or two per
+// multiprocessor), the time is one block's chain of steps, and each warp issues 1 / G of them.
+// The sum is still in a fixed order (the groups' partial sums, group 0 first), so results do not
+// depend on scheduling; it is not the CPU's tap order, which fp16's tolerance covers.
+template <int WM, int WN, int FM, int FN, int BK, int STAGES, int G>
+__global__ void __launch_bounds__(WM * WN * 32 * G) tiled_conv_f16_kernel(TiledArgs<__half> a) {
 #if !defined(__CUDA_ARCH__) || __CUDA_ARCH__ >= 700
+  static_assert(G == 1 || G == 2, "1 or 2 tap groups");
   using Tile = WmmaTile<WM, WN, FM, FN, BK>;
-  constexpr int BM = Tile::BM, BN = Tile::BN, NT = Tile::NT;
+  constexpr int BM = Tile::BM, BN = Tile::BN, NTG = Tile::NT, NT = NTG * G;
   constexpr int LDA = Tile::LDA, LDB = Tile::LDB, LDC = Tile::LDC;
+  constexpr size_t kGroupSmem = wmma_tile_smem(BM, BN, BK, STAGES);
   extern __shared__ int32_t s_dyn[];
-  __shared__ __align__(128) unsigned char s_raw[wmma_tile_smem(BM, BN, BK, STAGES)];
-  __half* const s_ab = reinterpret_cast<__half*>(s_raw);
-  float* const Cs = reinterpret_cast<float*>(s_raw);
+  __shared__ __align__(128) unsigned char s_raw[kGroupSmem * G];
   const int row0 = blockIdx.x * BM, n0 = blockIdx.y * BN;
   const int n_out = *a.out_count;
   if (a.copy_count && blockIdx.x == 0 && blockIdx.y == 0 && threadIdx.x == 0)
@@ -247,32 +257,43 @@ __global__ void __launch_bounds__(WM * WN * 32) tiled_conv_f16_kernel(TiledArgs<
   int32_t* s_any = s_dyn + taps * BM;
   tile_neighbours<__half, BM, NT>(a, row0, n_out, s_nb, s_any);
 
-  const int tid = threadIdx.x;
+  const int tid = threadIdx.x, group = tid / NTG, gtid = tid % NTG;
+  unsigned char* const g_raw = s_raw + kGroupSmem * group;
+  __half* const s_ab = reinterpret_cast<__half*>(g_raw);
   const int cin = a.cin, cout = a.cout;
   // 16-byte loads when every row segment of 8 halves is whole and aligned.
   const bool vec = (cin % 8 == 0) && (cout % 8 == 0) &&
                    (reinterpret_cast<uintptr_t>(a.x) % 16 == 0) &&
                    (reinterpret_cast<uintptr_t>(a.w) % 16 == 0);
-  Tile tile;
+  Tile tile(gtid / 32);
   const __half zero = __float2half(0.f);
   const int n_act = s_any[taps];
   const int kchunks = (cin + BK - 1) / BK, n_iter = n_act * kchunks;
-  if (vec && a.pipeline) {
-    tile.template pipelined<STAGES>(n_iter, s_ab, [&](int it, __half* As, __half* Bs) {
-      const int t = s_any[it / kchunks], k0 = (it % kchunks) * BK;
-      const int32_t* nb = s_nb + t * BM;
-      const __half* wt = a.w + int64_t(t) * cin * cout;
-      for (int i = tid; i < BM * (BK / 8); i += NT) {
-        const int r = i / (BK / 8), k = (i % (BK / 8)) * 8, row = nb[r];
-        const bool ok = row >= 0 && k0 + k < cin;
-        copy16_async(&As[r * LDA + k], ok ? a.x + int64_t(row) * cin + k0 + k : a.x, ok);
-      }
-      for (int i = tid; i < BK * (BN / 8); i += NT) {
-        const int k = i / (BN / 8), n = (i % (BN / 8)) * 8;
-        const bool ok = k0 + k < cin && n0 + n < cout;
-        copy16_async(&Bs[k * LDB + n], ok ? wt + int64_t(k0 + k) * cout + n0 + n : a.w, ok);
-      }
-    });
+  // The host launches G = 2 only where vec and a.pipeline hold (tiled_conv below); else the
+  // copies below would be misaligned, and the single-stage branch would sum every step twice.
+  if (G > 1 && !(vec && a.pipeline)) __trap();
+  if (G > 1 || (vec && a.pipeline)) {
+    // Local step j of this group is the block's step j G + group.
+    const int n_local = (n_iter + G - 1) / G;
+    tile.template pipelined<STAGES>(
+        n_local, s_ab,
+        [&](int j, __half* As, __half* Bs) {
+          const int it = j * G + group;
+          const int t = s_any[it / kchunks], k0 = (it % kchunks) * BK;
+          const int32_t* nb = s_nb + t * BM;
+          const __half* wt = a.w + int64_t(t) * cin * cout;
+          for (int i = gtid; i < BM * (BK / 8); i += NTG) {
+            const int r = i / (BK / 8), k = (i % (BK / 8)) * 8, row = nb[r];
+            const bool ok = row >= 0 && k0 + k < cin;
+            copy16_async(&As[r * LDA + k], ok ? a.x + int64_t(row) * cin + k0 + k : a.x, ok);
+          }
+          for (int i = gtid; i < BK * (BN / 8); i += NTG) {
+            const int k = i / (BN / 8), n = (i % (BN / 8)) * 8;
+            const bool ok = k0 + k < cin && n0 + n < cout;
+            copy16_async(&Bs[k * LDB + n], ok ? wt + int64_t(k0 + k) * cout + n0 + n : a.w, ok);
+          }
+        },
+        [&](int j) { return j * G + group < n_iter; });
   } else {
     __half* As = s_ab;
     __half* Bs = s_ab + BM * LDA;
@@ -311,12 +332,22 @@ __global__ void __launch_bounds__(WM * WN * 32) tiled_conv_f16_kernel(TiledArgs<
       __syncthreads();
     }
   }
-  tile.store(Cs);
+  // Each group's fp32 tile into its own stages' memory (store ends with a barrier).
+  tile.store(reinterpret_cast<float*>(g_raw));
+  const float* const Cs = reinterpret_cast<const float*>(s_raw);
+  constexpr int kGroupFloats = int(kGroupSmem / sizeof(float));
   if (vec) {
     for (int i = tid; i < BM * (BN / 8); i += NT) {
       const int r = i / (BN / 8), n = (i % (BN / 8)) * 8, row = row0 + r;
       if (row >= n_out || n0 + n >= cout) continue;
-      write_half8(&Cs[r * LDC + n], a.bias ? a.bias + n0 + n : nullptr, a.relu,
+      float v[8];
+#pragma unroll
+      for (int q = 0; q < 8; ++q) v[q] = Cs[r * LDC + n + q];
+#pragma unroll
+      for (int g = 1; g < G; ++g)
+#pragma unroll
+        for (int q = 0; q < 8; ++q) v[q] += Cs[g * kGroupFloats + r * LDC + n + q];
+      write_half8(v, a.bias ? a.bias + n0 + n : nullptr, a.relu,
                   a.out + int64_t(row) * cout + n0 + n);
     }
   } else {
@@ -324,6 +355,7 @@ __global__ void __launch_bounds__(WM * WN * 32) tiled_conv_f16_kernel(TiledArgs<
       const int r = i / BN, n = i % BN, row = row0 + r;
       if (row >= n_out || n0 + n >= cout) continue;
       float v = Cs[r * LDC + n];
+      for (int g = 1; g < G; ++g) v += Cs[g * kGroupFloats + r * LDC + n];
       if (a.bias) v += __half2float(a.bias[n0 + n]);
       if (a.relu) v = fmaxf(v, 0.f);
       a.out[int64_t(row) * cout + n0 + n] = __float2half_rn(v);
@@ -374,59 +406,105 @@ inline void tiled_conv(Context& ctx, const TiledArgs<float>& a, int64_t out_rows
     launch_tiled(tiled_conv_f32_kernel<32, 32, 16, 4, 4>, grid, 64, smem, s, a);
 }
 
-// One tile shape; a shape whose S stages would pass 48 KiB of static shared memory (the host
-// never picks it: `fits` below) is not instantiated and takes 2 stages.
-template <int WM, int WN, int FM, int FN, int BK, int S>
-void launch_tiled_f16(dim3 grid, size_t smem, cudaStream_t s, const TiledArgs<__half>& a) {
-  constexpr int bm = WM * FM * 16, bn = WN * FN * 16;
-  if constexpr (wmma_tile_smem(bm, bn, BK, S) <= 48 * 1024)
-    launch_tiled(tiled_conv_f16_kernel<WM, WN, FM, FN, BK, S>, grid, WM * WN * 32, smem, s, a);
-  else
-    launch_tiled(tiled_conv_f16_kernel<WM, WN, FM, FN, BK, 2>, grid, WM * WN * 32, smem, s, a);
+// One tile shape; a shape whose G x S stages would pass 48 KiB of static shared memory (the
+// host never picks it: `fits` below) is not instantiated and takes 2 stages, one group.
+// Returns the tap groups of the kernel it launched.
+template <int WM, int WN, int FM, int FN, int BK, int S, int G>
+int launch_tiled_f16(dim3 grid, size_t smem, cudaStream_t s, const TiledArgs<__half>& a) {
+  constexpr int bm = WM * FM * 16, bn = WN * FN * 16, threads = WM * WN * 32;
+  if constexpr (G * wmma_tile_smem(bm, bn, BK, S) <= 48 * 1024) {
+    launch_tiled(tiled_conv_f16_kernel<WM, WN, FM, FN, BK, S, G>, grid, threads * G, smem, s, a);
+    return G;
+  } else {
+    launch_tiled(tiled_conv_f16_kernel<WM, WN, FM, FN, BK, 2, 1>, grid, threads, smem, s, a);
+    return 1;
+  }
+}
+
+template <int BK, int S, int G>
+int tiled_conv_f16(const TiledArgs<__half>& a, bool tall, int bn, dim3 grid, size_t smem, cudaStream_t s) {
+  if (tall) {  // many blocks: never two groups (tiled_conv below)
+    if (bn == 64) return launch_tiled_f16<2, 2, 2, 2, BK, S, 1>(grid, smem, s, a);
+    if (bn == 32) return launch_tiled_f16<2, 2, 2, 1, BK, S, 1>(grid, smem, s, a);
+    return launch_tiled_f16<2, 1, 2, 1, BK, S, 1>(grid, smem, s, a);
+  }
+  if (bn == 64) return launch_tiled_f16<2, 2, 1, 2, BK, S, G>(grid, smem, s, a);
+  if (bn == 32) return launch_tiled_f16<2, 2, 1, 1, BK, S, G>(grid, smem, s, a);
+  return launch_tiled_f16<2, 1, 1, 1, BK, S, G>(grid, smem, s, a);
 }
 
 template <int BK, int S>
-void tiled_conv_f16(const TiledArgs<__half>& a, bool tall, int bn, dim3 grid, size_t smem, cudaStream_t s) {
-  if (tall) {
-    if (bn == 64) launch_tiled_f16<2, 2, 2, 2, BK, S>(grid, smem, s, a);
-    else if (bn == 32) launch_tiled_f16<2, 2, 2, 1, BK, S>(grid, smem, s, a);
-    else launch_tiled_f16<2, 1, 2, 1, BK, S>(grid, smem, s, a);
-  } else {
-    if (bn == 64) launch_tiled_f16<2, 2, 1, 2, BK, S>(grid, smem, s, a);
-    else if (bn == 32) launch_tiled_f16<2, 2, 1, 1, BK, S>(grid, smem, s, a);
-    else launch_tiled_f16<2, 1, 1, 1, BK, S>(grid, smem, s, a);
-  }
+int tiled_conv_f16(const TiledArgs<__half>& a, bool tall, int bn, int groups, dim3 grid, size_t smem,
+                   cudaStream_t s) {
+  if (groups == 2) return tiled_conv_f16<BK, S, 2>(a, tall, bn, grid, smem, s);
+  return tiled_conv_f16<BK, S, 1>(a, tall, bn, grid, smem, s);
+}
+
+// The __half tile's columns: 16, 32 or 64, the narrowest that holds cout (up to 64).
+inline int tiled_f16_bn(int cout) { return cout <= 16 ? 16 : cout <= 32 ? 32 : 64; }
+
+// Whether the __half kernels take the tall tile (64 rows; one tap group): where its grid
+// over out_rows would give every multiprocessor at least 2 blocks.
+inline bool tiled_f16_tall(const Context& ctx, int64_t out_rows, int cout) {
+  const int bn = tiled_f16_bn(cout);
+  return ((out_rows + 63) / 64) * ((cout + bn - 1) / bn) >= 2 * int64_t(ctx.sm_count());
 }
 
 // ctx.tiled_k_chunk: input channels per step, 32 or 64; 0 picks 64 from 64 input channels on.
 // ctx.tiled_stages: shared stages of the pipelined kernel, 2 or 3; 0 picks 3 where they fit.
+// ctx.tiled_tap_groups: 1 or 2 warp tiles per block splitting the steps. Two only where the
+// kernel is pipelined with 16-byte loads, the tile is not tall and two groups' stages fit (a 2
+// is ignored elsewhere); 0 picks 2 where, besides, the grid is short (fewer blocks than
+// multiprocessors twice over: all resident at once, so the time is one block's chain of steps)
+// and the layer has at least 4 steps a block. Two groups halve each warp's steps, not the
+// block's loads. The grid follows out_rows, so an eager call over the exact count and a graph
+// over the capacity may choose differently (fp16 results then differ in the last bits).
 inline void tiled_conv(Context& ctx, const TiledArgs<__half>& a, int64_t out_rows) {
-  const int k_chunk = ctx.tiled_k_chunk, stages = ctx.tiled_stages;
+  const int k_chunk = ctx.tiled_k_chunk, stages = ctx.tiled_stages, want_groups = ctx.tiled_tap_groups;
   if (k_chunk != 0 && k_chunk != 32 && k_chunk != 64)
     throw std::invalid_argument("cuda::Context::tiled_k_chunk must be 0, 32 or 64 (got " +
                                 std::to_string(k_chunk) + ")");
   if (stages != 0 && stages != 2 && stages != 3)
     throw std::invalid_argument("cuda::Context::tiled_stages must be 0, 2 or 3 (got " +
                                 std::to_string(stages) + ")");
+  if (want_groups != 0 && want_groups != 1 && want_groups != 2)
+    throw std::invalid_argument("cuda::Context::tiled_tap_groups must be 0, 1 or 2 (got " +
+                                std::to_string(want_groups) + ")");
   if (out_rows == 0) return;
   const int taps = a.inv.taps();
-  const int bn = a.cout <= 16 ? 16 : a.cout <= 32 ? 32 : 64;
-  const int64_t tall_blocks = ((out_rows + 63) / 64) * ((a.cout + bn - 1) / bn);
-  const bool tall = tall_blocks >= 2 * ctx.sm_count();
+  const int bn = tiled_f16_bn(a.cout);
+  const bool tall = tiled_f16_tall(ctx, out_rows, a.cout);
   const int bm = tall ? 64 : 32;
   const dim3 grid(unsigned((out_rows + bm - 1) / bm), unsigned((a.cout + bn - 1) / bn));
   const size_t smem = prologue_smem(taps, bm);
-  // The kernel's static stages plus the prologue must fit 48 KiB: 64 channels per step only
-  // where two stages do (taps <= 47 at the largest tile), three stages only where they do at
-  // the chosen step; else 32 channels, 2 stages, also when asked for more (a speed choice only).
-  auto fits = [&](int bk, int st) { return wmma_tile_smem(bm, bn, bk, st) + smem <= 48 * 1024; };
-  const int bk = fits(64, 2) && (k_chunk == 64 || (k_chunk == 0 && a.cin >= 64)) ? 64 : 32;
-  const int st = a.pipeline && stages != 2 && fits(bk, 3) ? 3 : 2;
+  // Two groups need the pipelined kernel with 16-byte loads (the kernel's own test).
+  const bool vec = a.cin % 8 == 0 && a.cout % 8 == 0 && reinterpret_cast<uintptr_t>(a.x) % 16 == 0 &&
+                   reinterpret_cast<uintptr_t>(a.w) % 16 == 0;
+  const bool can_split = !tall && a.pipeline && vec;
+  // The kernel's static stages (per group) plus the prologue must fit 48 KiB: 64 channels per
+  // step only where two stages do (taps <= 47 at the largest tile), three stages only where
+  // they do at the chosen step; else 32 channels, 2 stages, also when asked for more (a speed
+  // choice only).
+  auto fits = [&](int bk, int st, int g) { return g * wmma_tile_smem(bm, bn, bk, st) + smem <= 48 * 1024; };
+  auto pick = [&](int g, int& bk, int& st) {
+    bk = fits(64, 2, g) && (k_chunk == 64 || (k_chunk == 0 && a.cin >= 64)) ? 64 : 32;
+    st = a.pipeline && stages != 2 && fits(bk, 3, g) ? 3 : 2;
+    return fits(bk, st, g);
+  };
+  int bk = 0, st = 0, groups = 1;
+  const int64_t blocks = int64_t(grid.x) * grid.y;
+  const int steps = taps * ((a.cin + 31) / 32);  // a bound: active taps are known on the device
+  const bool split =
+      can_split && (want_groups == 2 || (want_groups == 0 && blocks < 2 * ctx.sm_count() && steps >= 4));
+  if (split && pick(2, bk, st)) groups = 2;
+  else pick(1, bk, st);
   cudaStream_t s = ctx.stream();
-  if (bk == 64 && st == 3) tiled_conv_f16<64, 3>(a, tall, bn, grid, smem, s);
-  else if (bk == 64) tiled_conv_f16<64, 2>(a, tall, bn, grid, smem, s);
-  else if (st == 3) tiled_conv_f16<32, 3>(a, tall, bn, grid, smem, s);
-  else tiled_conv_f16<32, 2>(a, tall, bn, grid, smem, s);
+  int launched = 1;  // the groups of the kernel launched (the tests read the count below)
+  if (bk == 64 && st == 3) launched = tiled_conv_f16<64, 3>(a, tall, bn, groups, grid, smem, s);
+  else if (bk == 64) launched = tiled_conv_f16<64, 2>(a, tall, bn, groups, grid, smem, s);
+  else if (st == 3) launched = tiled_conv_f16<32, 3>(a, tall, bn, groups, grid, smem, s);
+  else launched = tiled_conv_f16<32, 2>(a, tall, bn, groups, grid, smem, s);
+  if (launched == 2) ++ctx.ws.tiled_two_group_launches;
 }
 
 }  // namespace scatterconv::cuda::detail

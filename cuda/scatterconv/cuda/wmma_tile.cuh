@@ -70,7 +70,10 @@ struct WmmaTile {
   nvcuda::wmma::fragment<nvcuda::wmma::accumulator, 16, 16, 16, float> acc[FM][FN];
   int wm, wn;  // this warp's place in the WM x WN grid of warps
 
-  __device__ WmmaTile() : wm(int(threadIdx.x / 32) / WN), wn(int(threadIdx.x / 32) % WN) {
+  __device__ WmmaTile() : WmmaTile(int(threadIdx.x / 32)) {}
+  // warp: this warp's index among the tile's WM x WN warps (a block of several tiles numbers
+  // its warps per tile).
+  __device__ explicit WmmaTile(int warp) : wm(warp / WN), wn(warp % WN) {
 #pragma unroll
     for (int i = 0; i < FM; ++i)
 #pragma unroll
@@ -103,28 +106,35 @@ struct WmmaTile {
   // into that stage, then the MMAs. A group is committed every step, empty or not, so that the
   // count of pending groups is the same at every step. Ends with a barrier: the caller may
   // reuse the stages (the epilogue's Cs).
-  template <int STAGES, class Issue>
-  __device__ void pipelined(int n_iter, __half* s_ab, Issue&& issue) {
+  // Several tiles in one block (the tiled kernel's tap groups) run the same number of steps
+  // n_iter, barriers shared; live(it) false: this tile has nothing at step it (no copies were
+  // issued for it, so its MMAs are skipped).
+  template <int STAGES, class Issue, class Live>
+  __device__ void pipelined(int n_iter, __half* s_ab, Issue&& issue, Live&& live) {
     static_assert(STAGES == 2 || STAGES == 3, "2 or 3 shared stages");
 #pragma unroll
     for (int it = 0; it < STAGES - 1; ++it) {
-      if (it < n_iter) issue(it, s_ab + it * STAGE, s_ab + it * STAGE + BM * LDA);
+      if (it < n_iter && live(it)) issue(it, s_ab + it * STAGE, s_ab + it * STAGE + BM * LDA);
       copy_async_commit();
     }
     for (int it = 0; it < n_iter; ++it) {
       copy_async_wait<STAGES - 2>();
       __syncthreads();
       const int next = it + STAGES - 1;
-      if (next < n_iter) {
+      if (next < n_iter && live(next)) {
         __half* As = s_ab + (next % STAGES) * STAGE;
         issue(next, As, As + BM * LDA);
       }
       copy_async_commit();
       const __half* As = s_ab + (it % STAGES) * STAGE;
-      mma(As, As + BM * LDA);
+      if (live(it)) mma(As, As + BM * LDA);
     }
     copy_async_wait<0>();
     __syncthreads();
+  }
+  template <int STAGES, class Issue>
+  __device__ void pipelined(int n_iter, __half* s_ab, Issue&& issue) {
+    pipelined<STAGES>(n_iter, s_ab, issue, [](int) { return true; });
   }
 
   // The accumulators into the fp32 tile Cs (BM x BN, ld LDC), then a barrier.

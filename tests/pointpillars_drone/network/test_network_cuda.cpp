@@ -668,6 +668,79 @@ TEST_CASE("the split head (candidates' box and dir alone) gives the whole head's
   }
 }
 
+TEST_CASE("few and many candidates in turn: the early copy and the full download give the same records",
+          "[cuda][candidates]") {
+  // The network copies the first 64 candidate records to pinned memory with the frame's counts;
+  // only a frame with more is downloaded after the network. Thresholds that keep very many and
+  // a few, in turn, on one network: the few are exactly the many cut at the threshold, the same
+  // bits (the same head GEMM: fixed capacities, speculative ones off).
+  const Model& m = tiny_model();
+  const TestFrame& f = frames_of(m)[2];  // busy
+  const int A = m.layers().cls_channels;
+  for (bool graph : {true, false})
+    for (bool from_points : {true, false}) {
+      INFO(frame_info(m, f) << (graph ? " graph" : " eager") << (from_points ? ", detect" : ", run_candidates"));
+      CudaNetworkOptions o;
+      o.graph = graph;
+      o.speculative_capacities = false;
+      CudaNetwork gpu(m.layers(), m.config().pillars, o);
+      const auto candidates = [&](double t) {
+        HeadOutput h = poisoned();
+        PillarStats st;
+        if (from_points)
+          gpu.detect(f.points.data(), int64_t(f.points.size()), t, h, st);
+        else
+          gpu.run_candidates(f.pillars, t, h);
+        return h;
+      };
+      const HeadOutput all = candidates(0.0);  // t <= 0: every anchor of every head site
+      REQUIRE(gpu.last_candidates() == int64_t(all.cls.size()));
+      REQUIRE(gpu.last_candidates() > 64);
+      // A cut keeping k <= 40 anchors with a wide gap below them.
+      std::vector<float> sorted = all.cls;
+      std::sort(sorted.begin(), sorted.end(), std::greater<float>());
+      int k = 0;
+      for (int i = 40; i >= 1 && k == 0; --i) {
+        const double hi = sorted[size_t(i - 1)], lo = sorted[size_t(i)];
+        if (hi - lo > 1e-3 * (1 + std::abs(hi) + std::abs(lo))) k = i;
+      }
+      REQUIRE(k > 0);
+      const double cut = 0.5 * (double(sorted[size_t(k - 1)]) + sorted[size_t(k)]);
+      const double t = 1.0 / (1.0 + std::exp(-cut));
+      HeadOutput want;
+      want.height = all.height;
+      want.width = all.width;
+      for (size_t s = 0; s < all.sites.size() / 2; ++s) {
+        bool any = false;
+        for (int an = 0; an < A; ++an) any = any || all.cls[s * size_t(A) + size_t(an)] >= cut;
+        if (!any) continue;
+        want.sites.push_back(all.sites[2 * s]);
+        want.sites.push_back(all.sites[2 * s + 1]);
+        for (int an = 0; an < A; ++an) {
+          const size_t e = s * size_t(A) + size_t(an);
+          const bool kept = all.cls[e] >= cut;
+          want.cls.push_back(kept ? all.cls[e] : -INFINITY);
+          for (int j = 0; j < 7; ++j) want.box.push_back(kept ? all.box[e * 7 + size_t(j)] : 0.f);
+          for (int j = 0; j < 2; ++j) want.dir.push_back(kept ? all.dir[e * 2 + size_t(j)] : 0.f);
+        }
+      }
+      for (int round = 0; round < 2; ++round) {
+        INFO("round " << round << ": " << k << " of " << all.cls.size() << " anchors above the cut");
+        const HeadOutput few = candidates(t);
+        CHECK(gpu.last_candidates() == k);
+        CHECK(few.sites == want.sites);
+        CHECK(few.cls == want.cls);
+        CHECK(few.box == want.box);
+        CHECK(few.dir == want.dir);
+        const HeadOutput again = candidates(0.0);
+        CHECK(again.sites == all.sites);
+        CHECK(again.cls == all.cls);
+        CHECK(again.box == all.box);
+        CHECK(again.dir == all.dir);
+      }
+    }
+}
+
 TEST_CASE("detections after NMS are the CPU's in clear cases", "[cuda][detections]") {
   for (const Model* m : {&tiny_model(), &medium_model()}) {
     for (Precision p : {Precision::fp32, Precision::fp16}) {

@@ -45,6 +45,11 @@ struct CandidateRecord {
   float dir[2];
 };
 
+// The first kEarlyCandidates records go to pinned memory at the end of every forward() (one copy
+// node of the graph, 3.5 KiB): a frame with at most that many candidates (a trained model's
+// usual case) needs no copy and no synchronisation after the network's; more are copied then.
+constexpr int64_t kEarlyCandidates = 64;
+
 // ---- PFN --------------------------------------------------------------------------------------
 // One thread per (pillar, channel), a block = `pillars_per_block` pillars x C channels:
 // relu(W' f + b') maxed over the pillar's points, with the CPU's operations in the CPU's order
@@ -52,36 +57,57 @@ struct CandidateRecord {
 // in shared memory first, all their loads in flight at once: read in the loop over a pillar's
 // points, they were a chain of dependent global loads, and the pillar with the most points (up to
 // max_points_per_pillar) set the kernel's time. Rows past the staged `stage_rows` (host pillars
-// with more points than the config's maximum) are read from global memory.
+// with more points than the config's maximum) are read from global memory, in a loop of their
+// own: with one loop choosing shared or global per row, every feature was a generic load
+// (long-scoreboard stalls even when it hit shared memory). The thread's channel's weights and
+// bias sit in registers (NF = in_features known at compile time: kPointFeatures; NF = 0 is the
+// fallback for any nf <= kPfnMaxFeatures, read at run time).
 // Sparse: writes row p of the input map and its coords (0, iy, ix); dense (dense_width > 0):
 // writes the pillar's cell of the zero-filled B x H x W x C map.
-template <class T>
+constexpr int kPfnMaxFeatures = 16;
+
+// relu(w . f + bias) of one point's NF features f (NF = 0: nf of them), maxed into o.
+template <int NF>
+__device__ __forceinline__ void pfn_point(const float* f, const float (&w)[NF > 0 ? NF : kPfnMaxFeatures], float bias,
+                                          int nf, float& o) {
+  float acc = bias;
+#pragma unroll
+  for (int k = 0; k < (NF > 0 ? NF : kPfnMaxFeatures); ++k)
+    if (NF > 0 || k < nf) acc = __fadd_rn(acc, __fmul_rn(f[k], w[k]));
+  o = o < acc ? acc : o;  // std::max(o, acc); ReLU: o starts at 0
+}
+
+template <class T, int NF>
 __global__ void pfn_kernel(const int32_t* __restrict__ pillar_coords, const int32_t* __restrict__ offsets,
                            const float* __restrict__ features, const int32_t* __restrict__ count, int64_t bound,
-                           const float* __restrict__ w, const float* __restrict__ b, int channels, int nf,
+                           const float* __restrict__ w, const float* __restrict__ b, int channels, int nf_arg,
                            int pillars_per_block, int stage_rows, T* __restrict__ out,
                            int32_t* __restrict__ out_coords, int dense_width) {
-  extern __shared__ float s_wb[];  // nf x C weights, C biases, then stage_rows x nf features
+  constexpr int kW = NF > 0 ? NF : kPfnMaxFeatures;
+  const int nf = NF > 0 ? NF : nf_arg;
+  extern __shared__ float s_f[];  // stage_rows x nf features
   const int64_t n = bound < *count ? bound : *count;
   const int64_t p0 = int64_t(blockIdx.x) * pillars_per_block;
   if (p0 >= n) return;  // the whole block
   const int64_t p_end = p0 + pillars_per_block < n ? p0 + pillars_per_block : n;
+  const int ch = int(threadIdx.x % channels);
+  float wr[kW];  // loaded with the staging below in flight
+#pragma unroll
+  for (int k = 0; k < kW; ++k) wr[k] = NF > 0 || k < nf ? w[k * channels + ch] : 0.f;
+  const float bias = b[ch];
   const int32_t r0 = offsets[p0];
   const int32_t staged = min(offsets[p_end] - r0, stage_rows);
-  float* const s_f = s_wb + (nf + 1) * channels;
-  for (int i = threadIdx.x; i < (nf + 1) * channels; i += blockDim.x) s_wb[i] = i < nf * channels ? w[i] : b[i - nf * channels];
+#pragma unroll 4
   for (int i = threadIdx.x; i < staged * nf; i += blockDim.x) s_f[i] = features[int64_t(r0) * nf + i];
   __syncthreads();
   const int64_t p = p0 + threadIdx.x / channels;
   if (p >= p_end) return;
-  const int ch = int(threadIdx.x % channels);
   float o = 0.f;  // ReLU >= 0 and every pillar has a point: 0 is the max's identity
-  for (int32_t r = offsets[p]; r < offsets[p + 1]; ++r) {
-    const float* f = r - r0 < staged ? s_f + int64_t(r - r0) * nf : features + int64_t(r) * nf;
-    float acc = s_wb[nf * channels + ch];
-    for (int k = 0; k < nf; ++k) acc = __fadd_rn(acc, __fmul_rn(f[k], s_wb[k * channels + ch]));
-    o = o < acc ? acc : o;  // std::max(o, acc)
-  }
+  const int32_t r_end = offsets[p + 1], staged_end = min(r_end, r0 + staged);
+  int32_t r = offsets[p];
+#pragma unroll 4
+  for (; r < staged_end; ++r) pfn_point<NF>(s_f + (r - r0) * nf, wr, bias, nf, o);
+  for (; r < r_end; ++r) pfn_point<NF>(features + int64_t(r) * nf, wr, bias, nf, o);
   const int iy = pillar_coords[2 * p], ix = pillar_coords[2 * p + 1];
   if (dense_width > 0) {
     out[(int64_t(iy) * dense_width + ix) * channels + ch] = scu::detail::Num<T>::from_float(o);
@@ -96,20 +122,18 @@ __global__ void pfn_kernel(const int32_t* __restrict__ pillar_coords, const int3
 }
 
 // The PFN's launch: pillars per block (256 threads' worth, at least one pillar) and shared
-// memory (weights, biases, the block's points at max_points_per_pillar each, within 48 KiB).
+// memory (the block's points at max_points_per_pillar each, within 48 KiB).
 struct PfnLaunch {
   int pillars_per_block = 1, stage_rows = 0;
   size_t smem = 0;
   static PfnLaunch make(int channels, int nf, int max_points) {
     PfnLaunch l;
     l.pillars_per_block = std::max(1, 256 / channels);
-    const size_t weights = sizeof(float) * size_t(nf + 1) * channels, limit = 48 * 1024;
-    while (l.pillars_per_block > 1 &&
-           weights + sizeof(float) * size_t(l.pillars_per_block) * max_points * nf > limit)
+    const size_t limit = 48 * 1024, row = sizeof(float) * size_t(nf);
+    while (l.pillars_per_block > 1 && row * size_t(l.pillars_per_block) * max_points > limit)
       l.pillars_per_block /= 2;
-    const size_t room = limit > weights ? (limit - weights) / (sizeof(float) * nf) : 0;
-    l.stage_rows = int(std::min<size_t>(room, size_t(l.pillars_per_block) * max_points));
-    l.smem = weights + sizeof(float) * size_t(l.stage_rows) * nf;
+    l.stage_rows = int(std::min<size_t>(limit / row, size_t(l.pillars_per_block) * max_points));
+    l.smem = row * size_t(l.stage_rows);
     return l;
   }
   unsigned blocks(int64_t pillars) const { return unsigned((pillars + pillars_per_block - 1) / pillars_per_block); }
@@ -117,56 +141,62 @@ struct PfnLaunch {
 };
 
 // ---- candidates ---------------------------------------------------------------------------
-// flag[e] for e = row * A + a: the anchor's logit (head GEMM + bias, the value downloaded) is
-// >= *min_logit. A NaN logit is kept (the host decides, as it does on the CPU path).
-__global__ void candidate_flags_kernel(const float* __restrict__ head, int ld, const float* __restrict__ bias,
-                                       const int32_t* __restrict__ count, int64_t rows, int anchors,
-                                       const double* __restrict__ min_logit, int32_t* __restrict__ flags) {
-  const int64_t e = int64_t(blockIdx.x) * blockDim.x + threadIdx.x;
-  if (e >= rows * anchors) return;
-  const int64_t row = e / anchors;
-  const int a = int(e % anchors);
-  int32_t f = 0;
-  if (row < *count) {
+// The candidates, one scan_apply over e = row * A + a < rows * A (scan.cuh): the anchor is a
+// candidate iff its row is a head site (row < *count: rows is a capacity in graph mode) and its
+// logit (head GEMM + bias, the value downloaded) is >= *min_logit (a NaN logit is kept: the
+// host decides, as it does on the CPU path). At the exclusive scan of the flags each candidate's
+// record is written: in (row, anchor) order, i.e. the sites in raster order; finish writes
+// their number and the head's site count (*count; 0 without rows: an eager frame without
+// pillars). coords null: row = y * width + x (dense head grid).
+struct CandidateOp {
+  const float* head;
+  int ld;
+  const float* bias;
+  const int32_t* count;
+  int anchors;
+  const double* min_logit;
+  const int32_t* coords;
+  int width;
+  bool with_box_dir;  // else candidate_box_dir_kernel writes them
+  CandidateRecord* out;
+  int32_t* total;
+  int32_t* head_sites;
+  bool has_rows;
+  __device__ int32_t value(int64_t e) const {
+    const int64_t row = e / anchors;
+    const int a = int(e % anchors);
+    if (row >= *count) return 0;
     const float v = head[row * ld + a] + bias[a];
-    f = !(double(v) < *min_logit);
+    return !(double(v) < *min_logit);
   }
-  flags[e] = f;
-}
-
-// pos = exclusive scan of flags: writes the flagged records in (row, anchor) order, i.e. the
-// sites in raster order, and the total. coords null: row = y * width + x (dense head grid).
-__global__ void candidate_compact_kernel(const float* __restrict__ head, int ld, const float* __restrict__ bias,
-                                         const int32_t* __restrict__ coords, int width, int64_t elems, int anchors,
-                                         const int32_t* __restrict__ flags, const int32_t* __restrict__ pos,
-                                         bool with_box_dir, CandidateRecord* __restrict__ out,
-                                         int32_t* __restrict__ total) {
-  const int64_t e = int64_t(blockIdx.x) * blockDim.x + threadIdx.x;
-  if (e >= elems) return;
-  const int32_t f = flags[e], at = pos[e];
-  if (e == elems - 1) *total = at + f;
-  if (!f) return;
-  const int64_t row = e / anchors;
-  const int a = int(e % anchors);
-  const float* h = head + row * ld;
-  CandidateRecord r;
-  if (coords) {
-    r.y = coords[3 * row + 1];
-    r.x = coords[3 * row + 2];
-  } else {
-    r.y = int32_t(row / width);
-    r.x = int32_t(row % width);
+  __device__ void apply(int64_t e, int32_t at, int32_t flag) const {
+    if (!flag) return;
+    const int64_t row = e / anchors;
+    const int a = int(e % anchors);
+    const float* h = head + row * ld;
+    CandidateRecord r;
+    if (coords) {
+      r.y = coords[3 * row + 1];
+      r.x = coords[3 * row + 2];
+    } else {
+      r.y = int32_t(row / width);
+      r.x = int32_t(row % width);
+    }
+    r.anchor = a;
+    r.row = int32_t(row);
+    r.cls = h[a] + bias[a];
+    const int box0 = anchors + 7 * a, dir0 = anchors + 7 * anchors + 2 * a;
+    if (with_box_dir) {
+      for (int k = 0; k < 7; ++k) r.box[k] = h[box0 + k] + bias[box0 + k];
+      for (int d = 0; d < 2; ++d) r.dir[d] = h[dir0 + d] + bias[dir0 + d];
+    }
+    out[at] = r;
   }
-  r.anchor = a;
-  r.row = int32_t(row);
-  r.cls = h[a] + bias[a];
-  const int box0 = anchors + 7 * a, dir0 = anchors + 7 * anchors + 2 * a;
-  if (with_box_dir) {  // else candidate_box_dir_kernel writes them
-    for (int k = 0; k < 7; ++k) r.box[k] = h[box0 + k] + bias[box0 + k];
-    for (int d = 0; d < 2; ++d) r.dir[d] = h[dir0 + d] + bias[dir0 + d];
+  __device__ void finish(int32_t n) const {
+    *total = n;
+    *head_sites = has_rows ? *count : 0;
   }
-  out[at] = r;
-}
+};
 
 // The split head's second half: the 7 box and 2 direction outputs of each candidate alone,
 // one warp per candidate (a dot product of its input row with 9 weight rows), fp32
@@ -235,7 +265,9 @@ __global__ void set_value_kernel(int32_t* p, int32_t v) { *p = v; }
 // first-point order by a scan of the first-point flags (no sort of the cells), the pillars'
 // raster order by a scan over the grid, the points' arrival order inside a pillar by a stable
 // radix sort by pillar (fewer key bits than by cell), then PillarizerCuda's own ranks and
-// features kernels (same arithmetic, same bits as the CPU Pillarizer).
+// features kernels (same arithmetic, same bits as the CPU Pillarizer). Each scan is one kernel,
+// scan.cuh's scan_apply, with what was computed before and after it fused (AdmitOp, NumberOp,
+// OffsetsOp): a frame is full of small dependent launches, and each costs more than its work.
 enum PillarStat { kInRange, kOccupied, kInDropped, kUsed, kPillars, kStatCount };
 
 // The per-frame counts, gathered on the device and downloaded by one copy at the end of the
@@ -265,40 +297,65 @@ __global__ void points_cells_kernel(const float4* __restrict__ points, const int
   if ((threadIdx.x & 31) == 0 && in) atomicAdd(&stats[kInRange], __popc(in));
 }
 
-__global__ void first_flags_kernel(const int32_t* __restrict__ cell_of, const int32_t* __restrict__ first,
-                                   int64_t capacity, int32_t* __restrict__ is_first) {
-  const int64_t i = int64_t(blockIdx.x) * blockDim.x + threadIdx.x;
-  if (i >= capacity) return;
-  const int c = cell_of[i];
-  is_first[i] = c >= 0 && first[c] == int32_t(i);
-}
+// first_'s value for a cell without points (memset 0x7f: above any point index).
+constexpr int32_t kNoPoint = 0x7f7f7f7f;
 
-// rank = exclusive scan of is_first: the cells of the first max_pillars first points are admitted.
-__global__ void admit_cells_kernel(const int32_t* __restrict__ cell_of, const int32_t* __restrict__ is_first,
-                                   const int32_t* __restrict__ rank, int64_t capacity, int max_pillars,
-                                   int32_t* __restrict__ admitted, int32_t* __restrict__ stats) {
-  const int64_t i = int64_t(blockIdx.x) * blockDim.x + threadIdx.x;
-  if (i >= capacity) return;
-  if (is_first[i] && rank[i] < max_pillars) admitted[cell_of[i]] = 1;
-  if (i == capacity - 1) stats[kOccupied] = rank[i] + is_first[i];
-}
-
-// pillar_of_cell holds the exclusive scan of admitted: admitted cells keep it as their pillar
-// id (raster order) and get their coords, the others become -1; the last cell writes the count.
-__global__ void number_cells_kernel(const int32_t* __restrict__ admitted, int32_t* __restrict__ pillar_of_cell,
-                                    int64_t cells, int nx, int32_t* __restrict__ coords,
-                                    int32_t* __restrict__ pillar_count, int32_t* __restrict__ stats) {
-  const int64_t c = int64_t(blockIdx.x) * blockDim.x + threadIdx.x;
-  if (c >= cells) return;
-  const int32_t a = admitted[c], p = pillar_of_cell[c];
-  if (c == cells - 1) *pillar_count = stats[kPillars] = p + a;
-  if (a) {
-    coords[2 * p] = int32_t(c / nx);
-    coords[2 * p + 1] = int32_t(c % nx);
-  } else {
-    pillar_of_cell[c] = -1;
+// Admission, one scan_apply over the point slots (scan.cuh): a slot is flagged iff it is its
+// cell's first point, and the exclusive scan of the flags is that point's rank in first-point
+// order: its cell is admitted iff the rank < max_pillars. admitted[c] is written for every
+// occupied cell (0 or 1), and read only for occupied cells (NumberOp), so it is never cleared.
+// finish: the occupied cells' count.
+struct AdmitOp {
+  const int32_t* cell_of;
+  const int32_t* first;
+  int max_pillars;
+  int32_t* admitted;
+  int32_t* stats;
+  __device__ int32_t value(int64_t i) const {
+    const int c = cell_of[i];
+    return c >= 0 && first[c] == int32_t(i);
   }
-}
+  __device__ void apply(int64_t i, int32_t rank, int32_t is_first) const {
+    if (is_first) admitted[cell_of[i]] = rank < max_pillars;
+  }
+  __device__ void finish(int32_t occupied) const { stats[kOccupied] = occupied; }
+};
+
+// Numbering, one scan_apply over the grid: a cell is flagged iff occupied and admitted; the
+// exclusive scan is its pillar id (raster order), kept in pillar_of_cell with its coords; the
+// other cells get -1; finish: the pillar count (the network's input count).
+struct NumberOp {
+  const int32_t* first;
+  const int32_t* admitted;
+  int nx;
+  int32_t* pillar_of_cell;
+  int32_t* coords;
+  int32_t* pillar_count;
+  int32_t* stats;
+  __device__ int32_t value(int64_t c) const { return first[c] != kNoPoint && admitted[c]; }
+  __device__ void apply(int64_t c, int32_t p, int32_t is_pillar) const {
+    if (is_pillar) {
+      pillar_of_cell[c] = p;
+      coords[2 * p] = int32_t(c / nx);
+      coords[2 * p + 1] = int32_t(c % nx);
+    } else {
+      pillar_of_cell[c] = -1;
+    }
+  }
+  __device__ void finish(int32_t pillars) const { *pillar_count = stats[kPillars] = pillars; }
+};
+
+// Offsets, one scan_apply over the max_pillars kept counts (zero past the pillar count):
+// offsets[p] = the exclusive scan, offsets[max_pillars] and the used points' stat = the total.
+struct OffsetsOp {
+  const int32_t* count;
+  int max_pillars;
+  int32_t* offsets;
+  int32_t* stats;
+  __device__ int32_t value(int64_t p) const { return count[p]; }
+  __device__ void apply(int64_t p, int32_t offset, int32_t) const { offsets[p] = offset; }
+  __device__ void finish(int32_t used) const { offsets[max_pillars] = stats[kUsed] = used; }
+};
 
 // Per point slot: its sort key, the pillar (raster order) or max_pillars for none (out of range,
 // past the frame, or in a dropped pillar: those sort last), and the count of points in dropped
@@ -588,10 +645,9 @@ class NetworkGpu final : public NetworkGpuBase {
     if (L_.pfn.in_features != kPointFeatures)
       throw std::invalid_argument("CudaNetwork: the PFN takes " + std::to_string(L_.pfn.in_features) +
                                   " features, the pillarizer gives " + std::to_string(kPointFeatures));
-    if (size_t(L_.pfn.in_features + 1) * L_.pfn.out_channels * sizeof(float) > 48 * 1024 ||
-        L_.pfn.out_channels > 1024)
+    if (L_.pfn.out_channels > 1024)  // (its weights are in registers, its points in shared memory)
       throw std::invalid_argument("CudaNetwork: pfn_channels " + std::to_string(L_.pfn.out_channels) +
-                                  " is too large for the PFN kernel (shared memory, threads per block)");
+                                  " is too large for the PFN kernel (threads per block)");
     if (L_.upsamples.size() > size_t(scu::detail::kMaxConcatInputs))
       throw std::invalid_argument("CudaNetwork: more upsamples than the CUDA concat takes");
     for (const ConvLayer& u : L_.upsamples) {
@@ -696,6 +752,7 @@ class NetworkGpu final : public NetworkGpuBase {
     min_logit_dev_.reserve(1);
     min_logit_host_.reserve(1);
     counts_host_.reserve(size_t(kNeeded + n_sites_));
+    early_records_.reserve(size_t(kEarlyCandidates));
     pillar_count_host_.reserve(1);
     frame_counts_.reserve(size_t(kNeeded + n_sites_));
     SCATTERCONV_CUDA_CHECK(cudaMemsetAsync(frame_counts_.data(), 0, sizeof(int32_t) * size_t(kNeeded + n_sites_), stream_));
@@ -933,29 +990,27 @@ class NetworkGpu final : public NetworkGpuBase {
     const size_t c = size_t(cap), cells = size_t(geometry_.nx) * geometry_.ny, pillars = size_t(pcfg_.max_pillars);
     dev_points_.reserve(c);
     host_points_.reserve(c);
-    for (auto* b : {&cell_of_, &is_first_, &first_rank_, &sorted_index_, &iota_, &rank_}) b->reserve(c);
+    for (auto* b : {&cell_of_, &sorted_index_, &iota_, &rank_}) b->reserve(c);
     keys_.reserve(c);
     sorted_keys_.reserve(c);
     first_.reserve(cells);
     admitted_.reserve(cells);
     pillar_of_cell_.reserve(cells);
-    pcount_.reserve(pillars + 1);
+    pcounts_.reserve(pillars + kStatCount);  // the kept counts, then the stats: one memset
     run_start_.reserve(pillars);
     n_host_.reserve(1);
     n_dev_.reserve(1);
     pstats_host_.reserve(kStatCount);
-    pstats_dev_.reserve(kStatCount);
+    // The scans' states: a tile count each, fixed here (the admission's grows with the points).
+    admit_scan_.reserve(cap);
+    number_scan_.reserve(int64_t(cells));
+    offsets_scan_.reserve(int64_t(pillars));
     iota_kernel<<<blocks_for(cap), kThreads, 0, stream_>>>(iota_.data(), cap);
     SCATTERCONV_CUDA_CHECK_LAUNCH("iota_kernel");
-    size_t a = 0, b = 0, d = 0, e = 0;
-    SCATTERCONV_CUDA_CHECK(cub::DeviceScan::ExclusiveSum(nullptr, a, is_first_.data(), first_rank_.data(), int(cap), stream_));
-    SCATTERCONV_CUDA_CHECK(
-        cub::DeviceScan::ExclusiveSum(nullptr, b, admitted_.data(), pillar_of_cell_.data(), int(cells), stream_));
+    size_t d = 0;
     SCATTERCONV_CUDA_CHECK(cub::DeviceRadixSort::SortPairs(nullptr, d, keys_.data(), sorted_keys_.data(), iota_.data(),
                                                           sorted_index_.data(), int(cap), 0, key_bits(), stream_));
-    SCATTERCONV_CUDA_CHECK(
-        cub::DeviceScan::ExclusiveSum(nullptr, e, pcount_.data(), pil_offsets_.data(), int(pillars + 1), stream_));
-    pz_tmp_.reserve(std::max({a, b, d, e, size_t(1)}));
+    pz_tmp_.reserve(std::max(d, size_t(1)));
     SCATTERCONV_CUDA_CHECK(cudaStreamSynchronize(stream_));
     point_capacity_ = cap;
   }
@@ -972,32 +1027,23 @@ class NetworkGpu final : public NetworkGpuBase {
     cudaStream_t s = stream_;
     const int64_t cap = point_capacity_, cells = int64_t(geometry_.nx) * geometry_.ny;
     const int max_pillars = pcfg_.max_pillars;
+    int32_t* const pcount = pcounts_.data();
+    int32_t* const stats = pcount + max_pillars;
     size_t tmp = pz_tmp_.capacity();
-    SCATTERCONV_CUDA_CHECK(cudaMemsetAsync(first_.data(), 0x7f, sizeof(int32_t) * size_t(cells), s));  // > any index
-    SCATTERCONV_CUDA_CHECK(cudaMemsetAsync(admitted_.data(), 0, sizeof(int32_t) * size_t(cells), s));
-    SCATTERCONV_CUDA_CHECK(cudaMemsetAsync(pcount_.data(), 0, sizeof(int32_t) * size_t(max_pillars + 1), s));
-    SCATTERCONV_CUDA_CHECK(cudaMemsetAsync(pstats_dev_.data(), 0, sizeof(int32_t) * kStatCount, s));
+    SCATTERCONV_CUDA_CHECK(cudaMemsetAsync(first_.data(), 0x7f, sizeof(int32_t) * size_t(cells), s));  // kNoPoint
+    SCATTERCONV_CUDA_CHECK(cudaMemsetAsync(pcount, 0, sizeof(int32_t) * size_t(max_pillars + kStatCount), s));
     points_cells_kernel<<<blocks_for(cap), kThreads, 0, s>>>(dev_points_.data(), n_dev_.data(), cap, geometry_,
-                                                             cell_of_.data(), first_.data(), pstats_dev_.data());
+                                                             cell_of_.data(), first_.data(), stats);
     SCATTERCONV_CUDA_CHECK_LAUNCH("points_cells_kernel");
-    first_flags_kernel<<<blocks_for(cap), kThreads, 0, s>>>(cell_of_.data(), first_.data(), cap, is_first_.data());
-    SCATTERCONV_CUDA_CHECK_LAUNCH("first_flags_kernel");
-    SCATTERCONV_CUDA_CHECK(
-        cub::DeviceScan::ExclusiveSum(pz_tmp_.data(), tmp, is_first_.data(), first_rank_.data(), int(cap), s));
-    admit_cells_kernel<<<blocks_for(cap), kThreads, 0, s>>>(cell_of_.data(), is_first_.data(), first_rank_.data(), cap,
-                                                            max_pillars, admitted_.data(), pstats_dev_.data());
-    SCATTERCONV_CUDA_CHECK_LAUNCH("admit_cells_kernel");
-    tmp = pz_tmp_.capacity();
-    SCATTERCONV_CUDA_CHECK(
-        cub::DeviceScan::ExclusiveSum(pz_tmp_.data(), tmp, admitted_.data(), pillar_of_cell_.data(), int(cells), s));
-    number_cells_kernel<<<blocks_for(cells), kThreads, 0, s>>>(admitted_.data(), pillar_of_cell_.data(), cells,
-                                                              geometry_.nx, pil_coords_.data(), pillar_count_dev(),
-                                                              pstats_dev_.data());
-    SCATTERCONV_CUDA_CHECK_LAUNCH("number_cells_kernel");
+    scu::detail::scan_apply(admit_scan_, cap,
+                            AdmitOp{cell_of_.data(), first_.data(), max_pillars, admitted_.data(), stats}, s);
+    scu::detail::scan_apply(number_scan_, cells,
+                            NumberOp{first_.data(), admitted_.data(), geometry_.nx, pillar_of_cell_.data(),
+                                     pil_coords_.data(), pillar_count_dev(), stats},
+                            s);
     point_keys_kernel<<<blocks_for(cap), kThreads, 0, s>>>(cell_of_.data(), pillar_of_cell_.data(), cap, max_pillars,
-                                                           keys_.data(), pstats_dev_.data());
+                                                           keys_.data(), stats);
     SCATTERCONV_CUDA_CHECK_LAUNCH("point_keys_kernel");
-    tmp = pz_tmp_.capacity();
     SCATTERCONV_CUDA_CHECK(cub::DeviceRadixSort::SortPairs(pz_tmp_.data(), tmp, keys_.data(), sorted_keys_.data(),
                                                           iota_.data(), sorted_index_.data(), int(cap), 0, key_bits(),
                                                           s));
@@ -1005,29 +1051,38 @@ class NetworkGpu final : public NetworkGpuBase {
     // pillar in arrival order), offsets, features.
     gpu::kernels::ranks_kernel<<<blocks_for(cap), kThreads, 0, s>>>(
         reinterpret_cast<const int*>(sorted_keys_.data()), int(cap), PillarOfKey{max_pillars},
-        pcfg_.max_points_per_pillar, rank_.data(), pcount_.data(), run_start_.data());
+        pcfg_.max_points_per_pillar, rank_.data(), pcount, run_start_.data());
     SCATTERCONV_CUDA_CHECK_LAUNCH("ranks_kernel");
-    tmp = pz_tmp_.capacity();
-    SCATTERCONV_CUDA_CHECK(
-        cub::DeviceScan::ExclusiveSum(pz_tmp_.data(), tmp, pcount_.data(), pil_offsets_.data(), max_pillars + 1, s));
+    scu::detail::scan_apply(offsets_scan_, max_pillars, OffsetsOp{pcount, max_pillars, pil_offsets_.data(), stats}, s);
     gpu::kernels::features<<<gpu::kernels::features_blocks(max_pillars), 256, 0, s>>>(
-        dev_points_.data(), sorted_index_.data(), run_start_.data(), pcount_.data(), pil_offsets_.data(),
-        pil_coords_.data(), max_pillars, geometry_, pcfg_.use_intensity ? pcfg_.intensity_scale : 0.0,
-        pt_features_.data());
+        dev_points_.data(), sorted_index_.data(), run_start_.data(), pcount, pil_offsets_.data(), pil_coords_.data(),
+        max_pillars, geometry_, pcfg_.use_intensity ? pcfg_.intensity_scale : 0.0, pt_features_.data());
     SCATTERCONV_CUDA_CHECK_LAUNCH("features");
-    SCATTERCONV_CUDA_CHECK(cudaMemcpyAsync(pstats_dev_.data() + kUsed, pil_offsets_.data() + max_pillars,
-                                           sizeof(int32_t), cudaMemcpyDeviceToDevice, s));
-    SCATTERCONV_CUDA_CHECK(cudaMemcpyAsync(pstats_host_.data(), pstats_dev_.data(), sizeof(int32_t) * kStatCount,
-                                           cudaMemcpyDeviceToHost, s));
+    SCATTERCONV_CUDA_CHECK(
+        cudaMemcpyAsync(pstats_host_.data(), stats, sizeof(int32_t) * kStatCount, cudaMemcpyDeviceToHost, s));
+  }
+
+  // The PFN kernel over the staged pillars (count: their number, on the device) into out (and
+  // out_coords: sparse) or, dense_width > 0, the dense map.
+  void pfn(const int32_t* count, T* out, int32_t* out_coords, int dense_width) {
+    const int C = L_.pfn.out_channels, nf = L_.pfn.in_features;
+    // check_layers refuses both already; nf < 1 would divide by zero in PfnLaunch::make.
+    if (nf < 1 || (nf != kPointFeatures && nf > kPfnMaxFeatures))
+      throw std::invalid_argument("CudaNetwork: the PFN kernel takes 1 to " + std::to_string(kPfnMaxFeatures) +
+                                  " features, not " + std::to_string(nf));
+    const PfnLaunch l = PfnLaunch::make(C, nf, pcfg_.max_points_per_pillar);
+    const int64_t cap = pcfg_.max_pillars;
+    const auto kernel = nf == kPointFeatures ? pfn_kernel<T, kPointFeatures> : pfn_kernel<T, 0>;
+    kernel<<<l.blocks(cap), l.threads(C), l.smem, stream_>>>(
+        pil_coords_.data(), pil_offsets_.data(), pt_features_.data(), count, cap, pfn_w_.data(), pfn_b_.data(), C,
+        nf, l.pillars_per_block, l.stage_rows, out, out_coords, dense_width);
+    SCATTERCONV_CUDA_CHECK_LAUNCH("pfn_kernel");
   }
 
   // Everything from the staged pillars to the candidates: what the graph holds.
   void forward() {
     scu::Context& ctx = *ctx_;
     cudaStream_t s = stream_;
-    const int C = L_.pfn.out_channels, nf = L_.pfn.in_features;
-    const PfnLaunch pfn = PfnLaunch::make(C, nf, pcfg_.max_points_per_pillar);
-    const int64_t cap = pcfg_.max_pillars;
     const T* head_in = nullptr;
     int64_t head_rows = 0;
     const int32_t* head_count = nullptr;
@@ -1035,11 +1090,7 @@ class NetworkGpu final : public NetworkGpuBase {
     SCATTERCONV_CUDA_CHECK(cudaMemsetAsync(frame_counts_.data() + kOverflow, 0, sizeof(int32_t), s));
     if (dense()) {
       SCATTERCONV_CUDA_CHECK(cudaMemsetAsync(dense_in_.data.data(), 0, sizeof(T) * size_t(dense_in_.size()), s));
-      pfn_kernel<T><<<pfn.blocks(cap), pfn.threads(C), pfn.smem, s>>>(
-          pil_coords_.data(), pil_offsets_.data(), pt_features_.data(), dense_pillars_.data(), cap, pfn_w_.data(),
-          pfn_b_.data(), C, nf, pfn.pillars_per_block, pfn.stage_rows, dense_in_.data.data(), nullptr,
-          L_.input_width);
-      SCATTERCONV_CUDA_CHECK_LAUNCH("pfn_kernel");
+      pfn(dense_pillars_.data(), dense_in_.data.data(), nullptr, L_.input_width);
       const scu::DeviceDenseTensor<T>* in = &dense_in_;
       scu::DeviceDenseTensor<T>* bufs[2] = {&dense_a_, &dense_b_};
       int which = 0, offset = 0;
@@ -1068,11 +1119,7 @@ class NetworkGpu final : public NetworkGpuBase {
       head_rows = dense_cat_.pixels();
       head_count = dense_count_.data();
     } else {
-      pfn_kernel<T><<<pfn.blocks(cap), pfn.threads(C), pfn.smem, s>>>(
-          pil_coords_.data(), pil_offsets_.data(), pt_features_.data(), input_.count.data(), cap, pfn_w_.data(),
-          pfn_b_.data(), C, nf, pfn.pillars_per_block, pfn.stage_rows, input_.features.data(),
-          input_.coords.data(), 0);
-      SCATTERCONV_CUDA_CHECK_LAUNCH("pfn_kernel");
+      pfn(input_.count.data(), input_.features.data(), input_.coords.data(), 0);
       const Tensor* in = &input_;
       Tensor* bufs[2] = {&a_, &b_};
       int which = 0, site = 0;
@@ -1145,47 +1192,47 @@ class NetworkGpu final : public NetworkGpuBase {
                                             scu::detail::Num<T>::cuda_type, k, &beta, head_out_.data(), CUDA_R_32F,
                                             ld, CUBLAS_COMPUTE_32F, CUBLAS_GEMM_DEFAULT));
     }
-    // Candidates: flags, scan, compaction; the two counts to the host.
+    // Candidates: one scan (flags, positions, records, their count and the head's); split
+    // head: their box and dir. The first records and the counts to the host.
     const int a = anchors();
     const int64_t elems = head_rows * a;
     if (elems > INT32_MAX) throw std::invalid_argument("CudaNetwork: head rows x anchors exceed int");
-    cand_flags_.reserve(size_t(std::max<int64_t>(elems, 1)));
-    cand_pos_.reserve(size_t(std::max<int64_t>(elems, 1)));
-    cand_records_.reserve(size_t(std::max<int64_t>(elems, 1)));
-    if (elems > 0) {
-      candidate_flags_kernel<<<blocks_for(elems), kThreads, 0, s>>>(head_out_.data(), ld, head_b_.data(), head_count,
-                                                                    head_rows, a, min_logit_dev_.data(),
-                                                                    cand_flags_.data());
-      SCATTERCONV_CUDA_CHECK_LAUNCH("candidate_flags_kernel");
-      size_t tmp = 0;
-      SCATTERCONV_CUDA_CHECK(
-          cub::DeviceScan::ExclusiveSum(nullptr, tmp, cand_flags_.data(), cand_pos_.data(), int(elems), s));
-      scan_tmp_.reserve(std::max<size_t>(tmp, 1));
-      SCATTERCONV_CUDA_CHECK(cub::DeviceScan::ExclusiveSum(scan_tmp_.data(), tmp, cand_flags_.data(),
-                                                           cand_pos_.data(), int(elems), s));
-      candidate_compact_kernel<<<blocks_for(elems), kThreads, 0, s>>>(
-          head_out_.data(), ld, head_b_.data(), head_coords, L_.head_width, elems, a, cand_flags_.data(),
-          cand_pos_.data(), full_head_, cand_records_.data(), frame_counts_.data() + kCandidates);
-      SCATTERCONV_CUDA_CHECK_LAUNCH("candidate_compact_kernel");
-      if (!full_head_) {
-        // A warp per candidate over a small fixed grid: the count is on the device, and with a
-        // trained model it is a handful (a random one makes it large: the grid strides).
-        const unsigned grid = unsigned(std::min<int64_t>(64, (elems + kThreads / 32 - 1) / (kThreads / 32)));
-        candidate_box_dir_kernel<T><<<grid, kThreads, 0, s>>>(head_in, k, box_dir_w_.data(), head_b_.data(), a,
-                                                              frame_counts_.data() + kCandidates, elems,
-                                                              cand_records_.data());
-        SCATTERCONV_CUDA_CHECK_LAUNCH("candidate_box_dir_kernel");
-      }
-    } else {
-      SCATTERCONV_CUDA_CHECK(cudaMemsetAsync(frame_counts_.data() + kCandidates, 0, sizeof(int32_t), s));
+    cand_records_.reserve(size_t(std::max<int64_t>(elems, kEarlyCandidates)));
+    // Sized, like every buffer, by the first forward() (reserve_buffers: head_rows is the bound
+    // then), so that no capture allocates; the tile count is fixed from then on. Should that
+    // ever fail, growing it inside a capture would free the state another graph still uses and
+    // then fail to allocate (cudaMalloc and a synchronisation in a capture): refuse it clearly.
+    if (cand_scan_.tiles() == 0 || elems > cand_scan_.max_items()) {  // (at least one tile, for elems = 0)
+      cudaStreamCaptureStatus capture = cudaStreamCaptureStatusNone;
+      SCATTERCONV_CUDA_CHECK(cudaStreamIsCapturing(s, &capture));
+      if (capture != cudaStreamCaptureStatusNone)
+        throw std::logic_error("CudaNetwork: the candidate scan needs " + std::to_string(elems) +
+                               " items but holds " + std::to_string(cand_scan_.max_items()) +
+                               ", and it cannot grow inside a graph capture (a bug: reserve_buffers "
+                               "sizes it at the bound)");
+      cand_scan_.reserve(elems);
     }
-    // The head's count joins the others (head_rows is 0 only in an eager frame without
-    // pillars: its count is 0 then); then all of them to the host in one copy.
-    if (head_rows > 0)
-      SCATTERCONV_CUDA_CHECK(cudaMemcpyAsync(frame_counts_.data() + kHeadSites, head_count, sizeof(int32_t),
-                                             cudaMemcpyDeviceToDevice, s));
-    else
-      SCATTERCONV_CUDA_CHECK(cudaMemsetAsync(frame_counts_.data() + kHeadSites, 0, sizeof(int32_t), s));
+    scu::detail::scan_apply(cand_scan_, elems,
+                            CandidateOp{head_out_.data(), ld, head_b_.data(), head_count, a, min_logit_dev_.data(),
+                                        head_coords, L_.head_width, full_head_, cand_records_.data(),
+                                        frame_counts_.data() + kCandidates, frame_counts_.data() + kHeadSites,
+                                        head_rows > 0},
+                            s);
+    if (elems > 0 && !full_head_) {
+      // A warp per candidate over a small fixed grid: the count is on the device, and with a
+      // trained model it is a handful (a random one makes it large: the grid strides).
+      const unsigned grid = unsigned(std::min<int64_t>(64, (elems + kThreads / 32 - 1) / (kThreads / 32)));
+      candidate_box_dir_kernel<T><<<grid, kThreads, 0, s>>>(head_in, k, box_dir_w_.data(), head_b_.data(), a,
+                                                            frame_counts_.data() + kCandidates, elems,
+                                                            cand_records_.data());
+      SCATTERCONV_CUDA_CHECK_LAUNCH("candidate_box_dir_kernel");
+    }
+    // Records past the count are stale or unwritten, copied and never read (download_candidates).
+    SCATTERCONV_CUDA_CHECK(cudaMemcpyAsync(early_records_.data(), cand_records_.data(),
+                                           sizeof(CandidateRecord) * size_t(kEarlyCandidates), cudaMemcpyDeviceToHost,
+                                           s));
+    // The frame's counts (the head's and the candidates' written by the scan's finish) to the
+    // host in one copy.
     SCATTERCONV_CUDA_CHECK(cudaMemcpyAsync(counts_host_.data(), frame_counts_.data(),
                                            sizeof(int32_t) * size_t(kNeeded + n_sites_), cudaMemcpyDeviceToHost, s));
     head_coords_ptr_ = head_coords;
@@ -1231,11 +1278,13 @@ class NetworkGpu final : public NetworkGpuBase {
     last_head_sites = counts_host_.data()[kHeadSites];
     const int64_t n = counts_host_.data()[kCandidates];
     last_candidates = n;
-    host_records_.reserve(size_t(std::max<int64_t>(n, 1)));
-    if (n > 0) {
+    const CandidateRecord* r = early_records_.data();  // forward() copied the first kEarlyCandidates
+    if (n > kEarlyCandidates) {
+      host_records_.reserve(size_t(n));
       SCATTERCONV_CUDA_CHECK(cudaMemcpyAsync(host_records_.data(), cand_records_.data(), sizeof(CandidateRecord) * n,
                                              cudaMemcpyDeviceToHost, stream_));
       SCATTERCONV_CUDA_CHECK(cudaStreamSynchronize(stream_));
+      r = host_records_.data();
     }
     const int a = L_.cls_channels;
     out.height = L_.head_height;
@@ -1244,7 +1293,6 @@ class NetworkGpu final : public NetworkGpuBase {
     out.cls.clear();
     out.box.clear();
     out.dir.clear();
-    const CandidateRecord* r = host_records_.data();
     int64_t site = -1;
     for (int64_t i = 0; i < n; ++i) {
       if (i == 0 || r[i].y != r[i - 1].y || r[i].x != r[i - 1].x) {  // records come in (site, anchor) order
@@ -1283,8 +1331,9 @@ class NetworkGpu final : public NetworkGpuBase {
   int64_t point_capacity_ = 0;
   cudaGraphExec_t graph_points_ = nullptr;  // pillarizer + network (detect); graph_exec_: network (run)
   scu::PinnedBuffer<int32_t> n_host_, pstats_host_;
-  scu::DeviceBuffer<int32_t> n_dev_, pstats_dev_, cell_of_, first_, admitted_, pillar_of_cell_, is_first_,
-      first_rank_, sorted_index_, iota_, rank_, pcount_, run_start_;
+  scu::DeviceBuffer<int32_t> n_dev_, cell_of_, first_, admitted_, pillar_of_cell_, sorted_index_, iota_, rank_,
+      pcounts_, run_start_;  // pcounts_: max_pillars kept counts, then the kStatCount stats
+  scu::detail::ScanBuffer admit_scan_, number_scan_, offsets_scan_;
   scu::DeviceBuffer<uint32_t> keys_, sorted_keys_;
   scu::DeviceBuffer<unsigned char> pz_tmp_;
   PillarStats last_stats_;
@@ -1318,7 +1367,7 @@ class NetworkGpu final : public NetworkGpuBase {
   scu::DeviceBuffer<int32_t> dense_count_, dense_pillars_;
   // head and candidates
   scu::DeviceBuffer<float> head_out_;
-  scu::DeviceBuffer<int32_t> cand_flags_, cand_pos_;
+  scu::detail::ScanBuffer cand_scan_;
   // per-frame counts (FrameCount), downloaded together into counts_host_
   scu::DeviceBuffer<int32_t> frame_counts_;
   // site capacities (settle_capacities): per capped layer its bound, the capacity the graphs
@@ -1329,9 +1378,9 @@ class NetworkGpu final : public NetworkGpuBase {
   bool speculating_ = false;  // site_cap_ follows the counts (after the first valid frame)
   std::vector<int32_t> history_;  // kCapacityWindow frames x n_sites_ needed counts, a ring
   int64_t history_frames_ = 0;
-  scu::DeviceBuffer<unsigned char> scan_tmp_;
   scu::DeviceBuffer<CandidateRecord> cand_records_;
-  scu::PinnedBuffer<CandidateRecord> host_records_;
+  scu::PinnedBuffer<CandidateRecord> host_records_;  // a frame's records past kEarlyCandidates
+  scu::PinnedBuffer<CandidateRecord> early_records_;  // the first kEarlyCandidates (a fixed address)
   const int32_t* head_coords_ptr_ = nullptr;
   std::vector<float> host_head_;
   std::vector<int32_t> host_coords_;
