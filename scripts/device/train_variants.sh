@@ -4,7 +4,7 @@
 # the same budget, differing only in their data or their input features:
 #
 #   bash scripts/device/train_variants.sh --twinset build-data/twinset60k [--minutes 2.2]
-#        [--variants "twin euclidean scenes intensity"] [--workers 14] [--cpu] [--fake]
+#        [--epochs N] [--variants "twin euclidean scenes intensity"] [--workers 14] [--cpu] [--fake]
 #        [-- more ppdrone.train options for every variant, e.g. --amp --batch-size 16]
 #
 # Variants (docs/training.md, "Data modes"):
@@ -15,6 +15,8 @@
 #   scenes     the twin composition of epoch 0 only: fixed whole-scene frames, intensity off
 #   intensity  twin, with the intensity feature on
 #   euclidean_intensity, scenes_intensity   those two with the intensity feature on
+# --epochs N: every variant trains exactly N epochs (the same steps for all: the fairer
+# comparison, and no probe), --minutes then only a guard; without it, --fit-epochs per variant.
 # Each runs scripts/device/train_gpu.sh --fit-epochs --max-minutes M with its own run directory
 # (build-train/variants/NAME) and $OUT; its files are packed into $OUT/variant_NAME.tgz
 # (model_best_fp16.safetensors, epochs.jsonl, train_summary.json: at most 8 files come back).
@@ -29,18 +31,20 @@ twinset=""
 minutes=2.2
 variants="twin euclidean scenes intensity"
 workers=14
+epochs=""
 pass=()
 extra=()
 while [ $# -gt 0 ]; do
   case "$1" in
     --twinset) twinset=${2:?--twinset needs a directory}; shift 2 ;;
     --minutes) minutes=${2:?}; shift 2 ;;
+    --epochs) epochs=${2:?}; shift 2 ;;
     --variants) variants=${2:?}; shift 2 ;;
     --workers) workers=${2:?}; shift 2 ;;
     --cpu) pass+=(--cpu); shift ;;
     --fake) pass+=(--fake --fake-preset tiny); shift ;;
     --) shift; extra=("$@"); break ;;
-    -h|--help) sed -n '2,26p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,28p' "$0"; exit 0 ;;
     *) echo "train_variants.sh: unknown option '$1' (see --help)" >&2; exit 2 ;;
   esac
 done
@@ -65,8 +69,9 @@ for v in $variants; do
   rm -rf "$vout" "build-train/variants/$v"
   mkdir -p "$vout"
   echo "== variant $v: ${opts[*]} ${extra[*]} for $minutes min"
-  OUT=$vout bash scripts/device/train_gpu.sh "${ts[@]}" "${pass[@]}" --fit-epochs --max-minutes "$minutes" \
-    --workers "$workers" --run-dir "build-train/variants/$v" -- "${opts[@]}" "${extra[@]}" > "$vout/driver.txt" 2>&1
+  if [ -n "$epochs" ]; then fit=(); eopts=(--epochs "$epochs"); else fit=(--fit-epochs); eopts=(); fi
+  OUT=$vout bash scripts/device/train_gpu.sh "${ts[@]}" "${pass[@]}" "${fit[@]}" --max-minutes "$minutes" \
+    --workers "$workers" --run-dir "build-train/variants/$v" -- "${opts[@]}" "${eopts[@]}" "${extra[@]}" > "$vout/driver.txt" 2>&1
   rc=$?
   [ $rc = 0 ] || status=$rc
   tail -2 "$vout/driver.txt"
