@@ -46,9 +46,9 @@
 #   step over its second half (after the loaders' prefetched batches, 2 per worker, are used
 #   up, so that a run bound by data loading is measured as such)
 #   (training plus waiting for data); the run then gets --epochs = what fits --max-minutes
-#   (a validation counted as 1.4 epochs of training, divided by --val-every: measured in session
-#   4 with --val-frames 320 and --frames 1280 at batch 16; other ratios of validation to training
-#   frames move it), so that the one-cycle schedule ends inside the budget instead of being cut.
+#   (a validation counted as 1.1 epochs of training, divided by --val-every: measured in session
+#   9 with --val-frames 320 and --frames 1280 at batch 16; other ratios of validation to training
+#   frames move it; the budget less the probe, the start-up the probe measured and 15 s), so that the one-cycle schedule ends inside the budget instead of being cut.
 #   The run directory (--run-dir, default build-train/run: git-ignored, so it stays on the
 #   machine between calls while the machine is warm) keeps the fp32 checkpoints; --resume
 #   goes on from its checkpoint_last.pt (same options). A fresh machine starts bare.
@@ -174,22 +174,29 @@ if [ "$fit_epochs" = 1 ] && [ -z "$resume" ]; then
   rm -rf "$probe"
   probe_iters=$((25 + 4 * workers))
   say "probe: $probe_iters iterations to measure the step time"
+  probe_t0=$(date +%s.%N)
   "$PYTHON" -m ppdrone.train --out "$probe" "${common[@]}" --max-iters "$probe_iters" \
     --patience 0 --val-every 1000 "${extra[@]}" > "$probe.out" 2>&1
+  probe_t1=$(date +%s.%N)
   cat "$probe.out" >> "$log"
-  fit=$("$PYTHON" - "$probe/log.jsonl" "$max_minutes" "$start" "$probe.out" "$val_every" <<'PY'
+  fit=$("$PYTHON" - "$probe/log.jsonl" "$max_minutes" "$start" "$probe.out" "$val_every" "$probe_t0" "$probe_t1" <<'PY'
 import json, sys, time
 recs = [json.loads(l) for l in open(sys.argv[1])]
 # Wall time per step: the step itself plus any wait for the data loader.
-steps = [r["seconds"] + r.get("data_seconds", 0.0) for r in recs if "seconds" in r and "iteration" in r]
-steps = steps[len(steps) // 2:]  # past the prefetched batches
+all_steps = [r["seconds"] + r.get("data_seconds", 0.0) for r in recs if "seconds" in r and "iteration" in r]
+steps = sorted(all_steps[len(all_steps) // 2:])  # past the prefetched batches
 head = next(json.loads(l[l.index("{"):]) for l in open(sys.argv[4]) if '"steps_per_epoch"' in l)
-steps.sort()
 step_s = steps[len(steps) // 2]
-left = float(sys.argv[2]) * 60 - (time.time() - float(sys.argv[3])) - 45  # export + copy margin
-# A validation costs 1.4 epochs of training (session 4, H200: 7.3 s for 320 frames against 5.1 s
-# for an 80-step epoch of batch 16); it runs every --val-every epochs.
-epoch_s = head["steps_per_epoch"] * step_s * (1 + 1.4 / max(1, int(sys.argv[5])))
+# The real run repeats the probe's start-up (imports, data set, workers, the first step): its
+# wall time less the steps at the median rate. Then 15 s for the export and copies (session 9,
+# H200: about 7 s of start-up, a few seconds after the last epoch). The old flat 45 s margin,
+# with the probe's own time, left a 1.6-minute budget 2 epochs (session 9).
+startup = max(0.0, float(sys.argv[7]) - float(sys.argv[6]) - len(all_steps) * step_s)
+left = float(sys.argv[2]) * 60 - (time.time() - float(sys.argv[3])) - startup - 15
+# A validation costs about 1.1 epochs of training (session 9, H200: 5.8-7.0 s for 320 frames
+# against 5.5-6.4 s for an 80-step epoch of batch 16; session 4 saw 1.4, an untrained model
+# 0.5); it runs every --val-every epochs.
+epoch_s = head["steps_per_epoch"] * step_s * (1 + 1.1 / max(1, int(sys.argv[5])))
 print(max(1, int(left // epoch_s)), round(step_s, 4), head["steps_per_epoch"])
 PY
 )
