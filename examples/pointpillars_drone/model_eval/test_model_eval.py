@@ -13,6 +13,8 @@ CASE:
              reported by drone-eval as unlabelled, named errors on bad input
   report     make_report.py on a small run scored by drone-eval: its tables carry drone-eval's
              counts, every table header says the data is simulated, a time mismatch is an error
+  variants   compare_variants.py on two runs scored by drone-eval: each row carries that run's
+             counts and the P / R / F1 they give, per range bin too; named errors on bad input
 
 Randomized cases print their seed; outputs are poisoned before each run so that a stale file
 cannot pass. Exit status 0 passed, 1 failed.
@@ -251,15 +253,65 @@ def case_report(a):
     check(p.returncode != 0 and "time differs" in p.stderr, f"time mismatch refused: {p.stderr.strip()}")
 
 
+def case_variants(a):
+    """Two variants scored by drone-eval through make_report.py's summary layout: a frame with
+    one found drone and one false alarm (variant A), the same frame with the drone missed
+    (variant B). compare_variants.py must carry drone-eval's counts into each row."""
+    lp = os.path.join(a.work, "v_labels.jsonl")
+    labels = [{"sequence": "s", "frame": 0, "time": 0.0, "boxes": [box(12, 0, 0.5, track_id=1, points=40)]},
+              {"sequence": "s", "frame": 1, "time": 0.1, "boxes": [box(35, 4, 1.5, track_id=2, points=30)]}]
+    write_jsonl(lp, labels)
+    runs = {"A": [det(0, 0.0, 0.9, box(12, 0, 0.5)), det(1, 0.1, 0.7, box(35, 4, 1.5)), det(1, 0.1, 0.5, box(50, -3, 0))],
+            "B": [det(1, 0.1, 0.6, box(35.05, 4, 1.5))]}
+    specs = []
+    for name, dets in runs.items():
+        d = os.path.join(a.work, f"v_{name}")
+        os.makedirs(d, exist_ok=True)
+        dp = os.path.join(d, "det.jsonl")
+        write_jsonl(dp, dets)
+        ej = os.path.join(d, "eval.json")
+        poison(ej)
+        run([a.drone_eval, "--labels", lp, "--detections", dp, "--min-points", "10", "--json", ej])
+        ev = json.load(open(ej))
+        json.dump({"results": {"cpu": {"min10": {"overall": ev["overall"], "by_range": ev["by_range"]}}}},
+                  open(os.path.join(d, "summary.json"), "w"))
+        ep = os.path.join(d, "epochs.jsonl")
+        write_jsonl(ep, [{"epoch": 0, "loss": 2.0, "elapsed_seconds": 10.0},
+                         {"epoch": 1, "loss": 1.5, "elapsed_seconds": 21.0, "val": {"f1": 0.4}}])
+        specs.append(f"{name}={d},{ep}" if name == "A" else f"{name}={d}")
+    md = os.path.join(a.work, "variants.md")
+    poison(md)
+    tool = os.path.join(HERE, "compare_variants.py")
+    run([sys.executable, tool, "--md", md] + specs)
+    rows = {l.split("|")[1].strip(): [c.strip() for c in l.split("|")[2:-1]]
+            for l in open(md).read().splitlines()[2:]}
+    head = open(md).read().splitlines()[0]
+    check("simulated" in head and ">= 10 returns" in head, f"header: {head}")
+    bins = [c.strip() for c in head.split("|")[1:-1]][9:]
+    check(bins[:3] == ["F1 0-20 m", "F1 20-40 m", "F1 40-68 m"], f"bin columns {bins}")
+    # A: frame 0 TP, frame 1 TP + FP at 50 m -> TP 2 FP 1 FN 0; B: frame 1 TP, frame 0 FN.
+    check(rows.get("A", [])[:8] == ["2", "21", "2", "1", "0", "0.667", "1.000", "0.800"], f"row A {rows.get('A')}")
+    check(rows.get("B", [])[:8] == ["n/a", "n/a", "1", "0", "1", "1.000", "0.500", "0.667"], f"row B {rows.get('B')}")
+    check(rows.get("A", [])[8:11] == ["1.000", "1.000", "0.000"], f"row A by range {rows.get('A')}")
+    check(rows.get("B", [])[8:11] == ["0.000", "1.000", "n/a"], f"row B by range {rows.get('B')}")
+    for bad, why in (([f"A={a.work}/nowhere"], "summary.json"), (specs + [specs[0]], "given twice"),
+                     (["--device", "cuda-fp16"] + specs, "no results for device"), (["A"], "expected NAME=")):
+        poison(md)
+        p = run([sys.executable, tool, "--md", md] + bad, expect_ok=False)
+        check(p.returncode != 0 and why in p.stderr, f"{bad}: {p.stderr.strip()}")
+        check(open(md).read().startswith("poison"), f"{bad}: table written despite the error")
+
+
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("case", choices=["iou", "matching", "merge", "report"])
+    ap.add_argument("case", choices=["iou", "matching", "merge", "report", "variants"])
     ap.add_argument("--drone-eval", required=True)
     ap.add_argument("--work", required=True)
     ap.add_argument("--seed", type=int, default=None)
     a = ap.parse_args()
     os.makedirs(a.work, exist_ok=True)
-    {"iou": case_iou, "matching": case_matching, "merge": case_merge, "report": case_report}[a.case](a)
+    {"iou": case_iou, "matching": case_matching, "merge": case_merge, "report": case_report,
+     "variants": case_variants}[a.case](a)
     if FAILURES:
         print(f"{len(FAILURES)} check(s) failed")
         sys.exit(1)
