@@ -4,7 +4,8 @@
 #   bash scripts/device/train_gpu.sh --twinset build-data/twinset [--max-minutes 8] [--nproc N]
 #        [--init-weights FILE.safetensors] [--fit-epochs] [--val-every 2] [--workers 10]
 #        [--run-dir build-train/run] [--resume] [--fake [--fake-preset tiny|default]]
-#        [--log-every 10] [--no-cudnn-benchmark] [--cpu] [-- more ppdrone.train options, e.g. --amp]
+#        [--log-every 10] [--no-cudnn-benchmark] [--snapshots K] [--cpu]
+#        [-- more ppdrone.train options, e.g. --amp]
 #
 # Interpreter: $PYTHON, else python3 if it imports torch, else /opt/torch/.venv/bin/python3
 # (the GPU machine's torch 2.x with CUDA; no network there). The script prints
@@ -30,12 +31,18 @@
 #      keeps nothing). The file must travel with the tree (tracked, untracked-not-ignored, or
 #      named in the call's carry) and match the run's network config (same options, e.g.
 #      --no-intensity); not together with --resume;
-#   3. writes to $OUT at most 5 files, each < 16 MiB (the device tool brings back 8, so 3 stay
-#      free for another process's logs in the same call):
+#   3. writes to $OUT at most 5 files (7 with --snapshots 3), each < 16 MiB (the device tool
+#      brings back 8, so the rest stay free for another process's logs in the same call):
 #        model_best_fp16.safetensors  the best validation epoch of this call, F16 (docs/weights.md)
 #        model_last_fp16.safetensors  the last weights, F16 (--init-weights of the next call)
 #        epochs.jsonl                 per epoch: mean losses, validation P/R/F1 and counts, seconds
 #        log.jsonl                    per-iteration losses (every --log-every'th; tail kept if large)
+#        snapshot_eEEE_fp16.safetensors  with --snapshots K (1-3): the last K of the trainer's
+#                                     snapshots (OUT/snapshots, ppdrone.train --snapshot-every N,
+#                                     which this adds as 1 unless given after --), F16, so that
+#                                     the epoch can be chosen with the C++ detector on the
+#                                     validation sequences afterwards (docs/training.md); log.jsonl
+#                                     then stays in the run directory (8 files, 64 MiB come back)
 #        train_summary.json           exit status, the trainer's final result line, versions,
 #                                     device, file sizes, the run's config and the printed
 #                                     output ("stdout": its last 3000 lines)
@@ -51,7 +58,8 @@
 #   frames move it; the budget less the probe, the start-up the probe measured and 15 s), so that the one-cycle schedule ends inside the budget instead of being cut.
 #   The run directory (--run-dir, default build-train/run: git-ignored, so it stays on the
 #   machine between calls while the machine is warm) keeps the fp32 checkpoints; --resume
-#   goes on from its checkpoint_last.pt (same options). A fresh machine starts bare.
+#   goes on from its checkpoint_last.pt (same options); a run without --resume first removes
+#   an earlier run's files from it (said in the output). A fresh machine starts bare.
 set -uo pipefail
 
 twinset=""
@@ -68,6 +76,7 @@ log_every=10
 val_every=2
 init_weights=""
 cudnn_benchmark=(--cudnn-benchmark)
+snapshots=0
 extra=()
 while [ $# -gt 0 ]; do
   case "$1" in
@@ -85,12 +94,20 @@ while [ $# -gt 0 ]; do
     --val-every) val_every=${2:?}; shift 2 ;;
     --init-weights) init_weights=${2:?--init-weights needs a file}; shift 2 ;;
     --no-cudnn-benchmark) cudnn_benchmark=(); shift ;;
+    --snapshots) snapshots=${2:?--snapshots needs a count}; shift 2 ;;
     --) shift; extra=("$@"); break ;;
-    -h|--help) sed -n '2,52p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,62p' "$0"; exit 0 ;;
     *) echo "train_gpu.sh: unknown option '$1' (see --help)" >&2; exit 2 ;;
   esac
 done
 
+case "$snapshots" in
+  0|1|2|3) ;;
+  *) echo "train_gpu.sh: --snapshots takes 0-3 (what comes back: 8 files, 64 MiB), got '$snapshots'" >&2; exit 2 ;;
+esac
+if [ "$snapshots" != 0 ] && [[ " ${extra[*]} " != *" --snapshot-every "* ]]; then
+  extra+=(--snapshot-every 1)
+fi
 root=$(pwd)
 if [ ! -d "$root/examples/pointpillars_drone/train/ppdrone" ]; then
   echo "train_gpu.sh: run me from the repository root (no examples/pointpillars_drone/train/ppdrone in $root)" >&2
@@ -109,9 +126,19 @@ fi
 OUT=${OUT:-/tmp/out}
 mkdir -p "$OUT" "$run_dir"
 run_dir=$(cd "$run_dir" && pwd)
+# A new run starts from an empty run directory (the trainer refuses one that holds an earlier
+# run); --resume keeps it. Only the trainer's own files are removed.
+if [ -z "$resume" ]; then
+  [ ! -e "$run_dir/checkpoint_last.pt" ] && [ ! -e "$run_dir/epochs.jsonl" ] ||
+    echo "train_gpu.sh: a new run (no --resume): removing the earlier run's files from $run_dir"
+  rm -rf "$run_dir/snapshots"
+  rm -f "$run_dir"/checkpoint_last.pt "$run_dir"/checkpoint_best.pt "$run_dir"/epochs.jsonl "$run_dir"/log.jsonl \
+        "$run_dir"/config.json "$run_dir"/model.safetensors "$run_dir"/model_best.safetensors "$run_dir"/profile.txt
+fi
 # Only the files this script writes are removed (never another process's in $OUT).
-for f in model_best_fp16.safetensors model_last_fp16.safetensors epochs.jsonl log.jsonl train_summary.json; do
-  rm -f "$OUT/$f"
+for f in model_best_fp16.safetensors model_last_fp16.safetensors epochs.jsonl log.jsonl train_summary.json \
+         "$OUT"/snapshot_e[0-9][0-9][0-9]_fp16.safetensors; do
+  rm -f "$OUT/${f##*/}"
 done
 log="$OUT/train_stdout.txt"
 : > "$log"
@@ -231,9 +258,19 @@ for which in best last; do
     say "no $ck (training wrote no checkpoint: see its output above)"
   fi
 done
+if [ "$snapshots" != 0 ]; then
+  mapfile -t snaps < <(ls "$run_dir"/snapshots/epoch_[0-9][0-9][0-9].pt 2>/dev/null | tail -n "$snapshots")
+  [ ${#snaps[@]} -gt 0 ] || say "--snapshots $snapshots: the trainer wrote no snapshot (no validation finished)"
+  for ck in "${snaps[@]}"; do
+    e=$(basename "$ck" .pt); e=${e#epoch_}
+    "$PYTHON" -m ppdrone.export --checkpoint "$ck" --out "$OUT/snapshot_e${e}_fp16.safetensors" --fp16 2>&1 | tee -a "$log"
+  done
+fi
 cd "$root"
 if [ -f "$run_dir/epochs.jsonl" ]; then cp "$run_dir/epochs.jsonl" "$OUT/epochs.jsonl"; fi
-if [ -f "$run_dir/log.jsonl" ]; then
+if [ "$snapshots" != 0 ]; then
+  say "log.jsonl stays in $run_dir (--snapshots: room for the snapshots in what comes back)"
+elif [ -f "$run_dir/log.jsonl" ]; then
   # Keep the newest lines when the log outgrows what comes back (16 MiB a file).
   if [ "$(stat -c %s "$run_dir/log.jsonl")" -gt 15000000 ]; then
     tail -c 15000000 "$run_dir/log.jsonl" | tail -n +2 > "$OUT/log.jsonl"
@@ -248,7 +285,8 @@ fi
 import json, os, sys
 import torch
 out, run_dir, status, log = sys.argv[1], sys.argv[2], int(sys.argv[3]), sys.argv[4]
-ours = ["model_best_fp16.safetensors", "model_last_fp16.safetensors", "epochs.jsonl", "log.jsonl"]
+ours = ["model_best_fp16.safetensors", "model_last_fp16.safetensors", "epochs.jsonl", "log.jsonl"] + \
+    sorted(f for f in os.listdir(out) if f.startswith("snapshot_e") and f.endswith("_fp16.safetensors"))
 ep_path = os.path.join(run_dir, "epochs.jsonl")
 epochs = [json.loads(l) for l in open(ep_path)] if os.path.exists(ep_path) else []
 lines = open(log, encoding="utf-8", errors="replace").read().splitlines()

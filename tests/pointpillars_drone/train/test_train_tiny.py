@@ -57,7 +57,9 @@ import json  # noqa: E402
 import pytest  # noqa: E402
 
 import ppdrone.train as train_mod  # noqa: E402
+from ppdrone import export as export_mod  # noqa: E402
 from ppdrone.export import load_model  # noqa: E402
+from ppdrone.train import TrainSetupError  # noqa: E402
 from twinset_setup import make_fake_twinset, tiny_twinset_config  # noqa: E402
 
 
@@ -91,6 +93,46 @@ def test_twinset_run_validates_and_keeps_the_best(tmp_path, twinset):
     for k, v in best["model"].items():
         if not k.endswith("num_batches_tracked"):
             assert torch.equal(m.state_dict()[k], v), k
+
+
+def test_snapshots_keep_every_nth_validation_and_the_last_epoch(tmp_path, twinset):
+    cfg = twinset_cfg(twinset, epochs=5, val_every=1)
+    out = tmp_path / "snap"
+    run(cfg, str(out), device="cpu", snapshot_every=2, log=lambda s: None)
+    # Validations after epochs 0..4; every 2nd one (epochs 1 and 3) and the last (4).
+    names = sorted(os.listdir(str(out / "snapshots")))
+    assert names == ["epoch_001.pt", "epoch_003.pt", "epoch_004.pt"], names
+    epochs = [json.loads(l) for l in open(str(out / "epochs.jsonl"))]
+    last = load_checkpoint(str(out / "checkpoint_last.pt"))
+    for n in names:
+        snap = load_checkpoint(str(out / "snapshots" / n))
+        e = int(n[6:9])
+        assert snap["epoch"] == e and snap["val"] == epochs[e]["val"]
+    # The last snapshot is the final weights; ppdrone.export reads a snapshot like a checkpoint.
+    snap = load_checkpoint(str(out / "snapshots" / "epoch_004.pt"))
+    for k, v in last["model"].items():
+        assert torch.equal(snap["model"][k], v), k
+    path = str(tmp_path / "s.safetensors")
+    assert export_mod.main(["--checkpoint", str(out / "snapshots" / "epoch_003.pt"), "--out", path]) == 0
+    m3 = load_model(path)
+    s3 = load_checkpoint(str(out / "snapshots" / "epoch_003.pt"))["model"]
+    assert any(not torch.equal(s3[k], v) for k, v in last["model"].items() if v.is_floating_point())
+    for k, v in s3.items():
+        if not k.endswith("num_batches_tracked"):
+            assert torch.equal(m3.state_dict()[k], v), k
+    with pytest.raises(ValueError, match="snapshot_every"):
+        run(cfg, str(tmp_path / "neg"), device="cpu", snapshot_every=-1, log=lambda s: None)
+
+
+def test_a_new_run_refuses_an_earlier_runs_directory(tmp_path, twinset):
+    cfg = twinset_cfg(twinset, epochs=1)
+    out = tmp_path / "again"
+    run(cfg, str(out), device="cpu", log=lambda s: None)
+    before = open(str(out / "epochs.jsonl")).read()
+    with pytest.raises(TrainSetupError, match=r"holds an earlier run \(checkpoint_last.pt, checkpoint_best.pt, "
+                                              r"epochs.jsonl, log.jsonl\)"):
+        run(cfg, str(out), device="cpu", log=lambda s: None)
+    assert open(str(out / "epochs.jsonl")).read() == before  # nothing appended
 
 
 def test_early_stopping_on_validation_f1(tmp_path, twinset, monkeypatch):

@@ -452,7 +452,7 @@ def run(cfg: Config, out_dir: str, device: str = "cpu", num_frames: Optional[int
         resume: bool = False, max_iters: Optional[int] = None, checkpoint_every: int = 0,
         workers: int = 0, log=print, max_minutes: Optional[float] = None, sync_bn: Optional[bool] = None,
         log_every: int = 1, init_weights: Optional[str] = None, amp: bool = False,
-        cudnn_benchmark: bool = False, profile_steps: int = 0) -> Dict:
+        cudnn_benchmark: bool = False, profile_steps: int = 0, snapshot_every: int = 0) -> Dict:
     """Trains; returns {"iterations", "records", "epochs", "best", "stopped", "out"}.
 
     max_iters stops after that many iterations of this call (smoke runs); max_minutes stops
@@ -464,7 +464,15 @@ def run(cfg: Config, out_dir: str, device: str = "cpu", num_frames: Optional[int
     not together with a resume from a checkpoint. amp: bfloat16 autocast. cudnn_benchmark:
     cuDNN times its (deterministic) algorithms per shape and keeps the fastest.
     profile_steps: N > 0 profiles N steps (after 5 warm-up ones) with torch.profiler and logs
-    the busiest operators (written to OUT/profile.txt)."""
+    the busiest operators (written to OUT/profile.txt).
+    snapshot_every: N > 0 keeps the weights at every Nth validation (epochs N val_every,
+    2 N val_every, ...) and at the last epoch
+    as OUT/snapshots/epoch_EEE.pt (model, config, epoch, validation; the format of
+    checkpoint_best.pt, so ppdrone.export reads it): the trainer's validation on composed frames
+    picked worse epochs than the C++ detector on the validation sequences did (sessions 5 and
+    9), so the epochs can be scored afterwards and chosen by those."""
+    if snapshot_every < 0:
+        raise ValueError(f"snapshot_every must be >= 0, got {snapshot_every}")
     t_start = time.time()
     tc = cfg.train
     dev = resolve_device(device, int(os.environ.get("LOCAL_RANK", "0")))  # before NCCL's init
@@ -483,6 +491,14 @@ def run(cfg: Config, out_dir: str, device: str = "cpu", num_frames: Optional[int
         torch.backends.cudnn.benchmark = True
     if amp and dev.type == "cuda" and not torch.cuda.is_bf16_supported():
         raise RuntimeError(f"--amp: {torch.cuda.get_device_name(dev)} has no bfloat16 support")
+    if not resume:
+        # A new run into an earlier run's directory would append to its logs and could leave its
+        # best checkpoint standing as this run's: refused (every rank checks, none has written yet).
+        earlier = [f for f in ("checkpoint_last.pt", "checkpoint_best.pt", "epochs.jsonl", "log.jsonl")
+                   if os.path.exists(os.path.join(out_dir, f))]
+        if earlier:
+            raise TrainSetupError(f"{out_dir} holds an earlier run ({', '.join(earlier)}): give --resume to go on "
+                                  f"from it, or a new or empty --out")
     train_ds, val_ds, data_info = make_datasets(cfg, num_frames)
     if val_ds is not None:
         val_ds.with_targets = False
@@ -650,6 +666,14 @@ def run(cfg: Config, out_dir: str, device: str = "cpu", num_frames: Optional[int
                             model.cfg = saved_cfg
                 else:
                     best["epochs_since_best"] += 1
+                # Every Nth of the validations at epochs val_every, 2 val_every, ... (resume-stable).
+                nth = (epoch + 1) // tc.val_every
+                if ctx.main and snapshot_every and ((epoch + 1) % tc.val_every == 0 and nth % snapshot_every == 0
+                                                    or last_epoch):
+                    os.makedirs(os.path.join(out_dir, "snapshots"), exist_ok=True)
+                    _atomic_save({"model": model.state_dict(), "config": cfg.to_json(), "epoch": epoch,
+                                  "iteration": iteration, "val": val},
+                                 os.path.join(out_dir, "snapshots", f"epoch_{epoch:03d}.pt"))
             erec = {"epoch": epoch, "iterations": iteration, "steps": len(epoch_recs),
                     "train_seconds": round(train_s, 3), "val_seconds": round(last_val_s, 3) if val else None,
                     "elapsed_seconds": round(time.time() - t_start, 3), "lr": opt.param_groups[0]["lr"]}
@@ -770,6 +794,9 @@ def main(argv: List[str] = None) -> int:
     ap.add_argument("--max-iters", type=int, help="stop after this many iterations (smoke runs)")
     ap.add_argument("--max-minutes", type=float, help="stop (checkpointed, resumable) before this wall-clock budget")
     ap.add_argument("--checkpoint-every", type=int, default=0)
+    ap.add_argument("--snapshot-every", type=int, default=0, metavar="N",
+                    help="keep the weights at every Nth validation and the last epoch as OUT/snapshots/epoch_EEE.pt "
+                         "(to choose the epoch afterwards with the C++ detector on the validation sequences)")
     ap.add_argument("--workers", type=int, default=0, help="data-loading worker processes (per rank)")
     ap.add_argument("--threads", type=int, help="torch CPU threads per process (torch.set_num_threads)")
     ap.add_argument("--log-every", type=int, default=1, help="write every Nth iteration to log.jsonl")
@@ -788,6 +815,8 @@ def main(argv: List[str] = None) -> int:
         cfg = build_config(args)
     except ValueError as e:
         ap.error(str(e))
+    if args.snapshot_every < 0:
+        ap.error(f"--snapshot-every must be >= 0, got {args.snapshot_every}")
     if args.init_weights and args.resume:
         ap.error("--init-weights starts a new run; --resume goes on from OUT/checkpoint_last.pt: give one of them")
     try:
@@ -795,7 +824,7 @@ def main(argv: List[str] = None) -> int:
                      checkpoint_every=args.checkpoint_every, workers=args.workers, log=lambda s: print(s, flush=True),
                      max_minutes=args.max_minutes, sync_bn=args.sync_bn, log_every=args.log_every,
                      init_weights=args.init_weights, amp=args.amp, cudnn_benchmark=args.cudnn_benchmark,
-                     profile_steps=args.profile_steps)
+                     profile_steps=args.profile_steps, snapshot_every=args.snapshot_every)
     except TrainSetupError as e:
         print(f"ppdrone.train: error: {e}", file=sys.stderr, flush=True)
         return 2
