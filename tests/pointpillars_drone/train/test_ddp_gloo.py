@@ -167,6 +167,10 @@ def test_launch_timeout_prints_each_ranks_stack_and_stops_them(tmp_path):
     assert p.returncode == 124, out
     assert "ran past --timeout 3 s" in out
     assert out.count("in wait_forever") == 2, out  # one stack per rank, naming the function it waits in
+    for rank, pid in enumerate(pids):  # each under its own header, whole (not interleaved)
+        head = out.index(f"ppdrone.launch: rank {rank} (pid {pid}):")
+        nxt = out.find("ppdrone.launch: rank", head + 1)
+        assert "in wait_forever" in (out[head:] if nxt < 0 else out[head:nxt]), out
     time.sleep(0.5)
     assert not any(alive(pid) for pid in pids)
 

@@ -12,8 +12,8 @@ the GPU machine torchrun works as well (docs/training.md).
 If a process fails, the others are terminated and the exit status is the first failure's.
 The ranks never outlive the launcher: SIGTERM / SIGINT to it terminate them, and on Linux each
 rank is also told by the kernel (PR_SET_PDEATHSIG) when the launcher dies, even by SIGKILL.
-SIGUSR1 to the launcher is passed on: each rank prints every thread's Python stack to stderr
-(ppdrone.train registers faulthandler for it) and goes on. `--timeout S` does that by itself
+SIGUSR1 to the launcher is passed on, one rank at a time under a header line: each rank prints
+every thread's Python stack to stderr (ppdrone.train registers faulthandler for it) and goes on. `--timeout S` does that by itself
 when the ranks run longer than S seconds, then terminates them (exit status 124): a hang
 reports where each rank waits instead of blocking its caller.
 """
@@ -83,9 +83,13 @@ def launch(nproc: int, train_args: List[str], module: str = "ppdrone.train", env
         raise _Terminated()
 
     def on_usr1(signum, frame):
-        for p in procs:
+        # One rank at a time, each under a header: faulthandler writes a stack at once, and two
+        # ranks writing into the same pipe together interleave their lines (seen in CI).
+        for rank, p in enumerate(procs):
             if p.poll() is None:
+                print(f"ppdrone.launch: rank {rank} (pid {p.pid}):", file=sys.stderr, flush=True)
                 p.send_signal(signal.SIGUSR1)
+                time.sleep(0.5)
 
     saved = {}
     if hasattr(signal, "SIGUSR1"):
