@@ -55,7 +55,8 @@
 #   (training plus waiting for data); the run then gets --epochs = what fits --max-minutes
 #   (a validation counted as 1.1 epochs of training, divided by --val-every: measured in session
 #   9 with --val-frames 320 and --frames 1280 at batch 16; other ratios of validation to training
-#   frames move it; the budget less the probe, the start-up the probe measured and 15 s), so that the one-cycle schedule ends inside the budget instead of being cut.
+#   frames move it; the budget less the probe, the start-up the probe measured and 15 s), so
+#   that the one-cycle schedule ends inside the budget instead of being cut.
 #   The run directory (--run-dir, default build-train/run: git-ignored, so it stays on the
 #   machine between calls while the machine is warm) keeps the fp32 checkpoints; --resume
 #   goes on from its checkpoint_last.pt (same options); a run without --resume first removes
@@ -96,7 +97,7 @@ while [ $# -gt 0 ]; do
     --no-cudnn-benchmark) cudnn_benchmark=(); shift ;;
     --snapshots) snapshots=${2:?--snapshots needs a count}; shift 2 ;;
     --) shift; extra=("$@"); break ;;
-    -h|--help) sed -n '2,62p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,63p' "$0"; exit 0 ;;
     *) echo "train_gpu.sh: unknown option '$1' (see --help)" >&2; exit 2 ;;
   esac
 done

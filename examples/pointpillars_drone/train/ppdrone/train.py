@@ -407,6 +407,13 @@ def _atomic_save(obj, path: str) -> None:
     os.replace(tmp, path)  # never leave a half-written checkpoint behind
 
 
+def save_weights(path: str, model, cfg: Config, epoch: int, iteration: int, val) -> None:
+    """The weights alone with their config and validation (checkpoint_best.pt, snapshots):
+    what ppdrone.export --checkpoint reads."""
+    _atomic_save({"model": model.state_dict(), "config": cfg.to_json(), "epoch": epoch,
+                  "iteration": iteration, "val": val}, path)
+
+
 def save_checkpoint(path: str, model, opt, sched, cfg: Config, epoch: int, step_in_epoch: int, iteration: int,
                     best: Optional[Dict] = None, global_batch: int = 0):
     _atomic_save({"model": model.state_dict(), "optimizer": opt.state_dict(), "scheduler": sched.state_dict(),
@@ -656,8 +663,7 @@ def run(cfg: Config, out_dir: str, device: str = "cpu", num_frames: Optional[int
                         if tc.tune_thresholds:  # the best epoch's operating point travels with it
                             best_cfg = Config.from_json(cfg.to_json())
                             best_cfg.post.score_threshold = float(val["best_threshold"])
-                        _atomic_save({"model": model.state_dict(), "config": best_cfg.to_json(), "epoch": epoch,
-                                      "iteration": iteration, "val": val}, best_path)
+                        save_weights(best_path, model, best_cfg, epoch, iteration, val)
                         saved_cfg, model.cfg = model.cfg, best_cfg
                         try:
                             export_model(model, os.path.join(out_dir, "model_best.safetensors"),
@@ -666,14 +672,12 @@ def run(cfg: Config, out_dir: str, device: str = "cpu", num_frames: Optional[int
                             model.cfg = saved_cfg
                 else:
                     best["epochs_since_best"] += 1
-                # Every Nth of the validations at epochs val_every, 2 val_every, ... (resume-stable).
-                nth = (epoch + 1) // tc.val_every
-                if ctx.main and snapshot_every and ((epoch + 1) % tc.val_every == 0 and nth % snapshot_every == 0
-                                                    or last_epoch):
+                # Every Nth of the validations at epochs val_every, 2 val_every, ... (resume-stable;
+                # an epoch validated here is one of those, or the last).
+                if ctx.main and snapshot_every and ((epoch + 1) // tc.val_every % snapshot_every == 0 or last_epoch):
                     os.makedirs(os.path.join(out_dir, "snapshots"), exist_ok=True)
-                    _atomic_save({"model": model.state_dict(), "config": cfg.to_json(), "epoch": epoch,
-                                  "iteration": iteration, "val": val},
-                                 os.path.join(out_dir, "snapshots", f"epoch_{epoch:03d}.pt"))
+                    save_weights(os.path.join(out_dir, "snapshots", f"epoch_{epoch:03d}.pt"), model, cfg, epoch,
+                                 iteration, val)
             erec = {"epoch": epoch, "iterations": iteration, "steps": len(epoch_recs),
                     "train_seconds": round(train_s, 3), "val_seconds": round(last_val_s, 3) if val else None,
                     "elapsed_seconds": round(time.time() - t_start, 3), "lr": opt.param_groups[0]["lr"]}
