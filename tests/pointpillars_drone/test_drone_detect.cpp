@@ -130,6 +130,11 @@ TEST_CASE("drone-detect rejects bad arguments and bad files with a message", "[d
   usage_error("--weights w --cluster-connect inf x.las", "--cluster-connect");
   usage_error("--weights w --cluster-min-points 0 x.las", "--cluster-min-points must be a whole number >= 1");
   usage_error("--weights w --cluster-min-points 2.5 x.las", "--cluster-min-points must be a whole number >= 1");
+  usage_error("--weights w --far-score-threshold 20 x.las", "--far-score-threshold needs R:S");
+  usage_error("--weights w --far-score-threshold 20:0.3:1 x.las", "--far-score-threshold needs R:S");
+  usage_error("--weights w --far-score-threshold -1:0.3 x.las", "R must be a number of metres >= 0");
+  usage_error("--weights w --far-score-threshold 20:1.5 x.las", "S must be a score in [0, 1]");
+  usage_error("--weights w --far-score-threshold 20:nan x.las", "--far-score-threshold");
   r = run("--weights " + work + "/missing.safetensors x.las");
   REQUIRE(r.first == 1);
   REQUIRE_THAT(r.second, Catch::Matchers::Contains("missing.safetensors"));

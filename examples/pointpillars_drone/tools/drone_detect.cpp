@@ -45,6 +45,11 @@ options:
                         accumulation); the CPU runs fp32 only
   --window MS           frame length in milliseconds (default 100)
   --score-threshold S   keep detections with score >= S (default: the weights' config)
+  --far-score-threshold R:S
+                        and a box whose centre lies more than R metres from the sensor (3D,
+                        the network's decoded centre, before --refine-altitude) needs
+                        score >= S as well; applied before NMS (default: off;
+                        docs/postprocess.md)
   --refine-altitude     (the default) after NMS, move each box's z to the median of the
                         densest drone-like 0.5 m cluster of the frame's points inside its
                         footprint within +-2.5 m of the network's z (at least 3 points) and
@@ -128,6 +133,7 @@ int main(int argc, char** argv) {
   std::vector<std::string> files;
   FrameSplitter::Options frames;
   double score_threshold = NAN;
+  double far_range = INFINITY, far_score = 0;  // --far-score-threshold R:S (off: R = inf)
   AltitudeRefineOptions refine;  // --refine-altitude, --cluster-*, --keep-unsupported
   std::vector<double> range;
   bool timing = false;
@@ -155,6 +161,15 @@ int main(int argc, char** argv) {
       frames.window_s = ms / 1000.0;
     } else if (a == "--score-threshold") {
       score_threshold = parse_numbers(a, value(), 1)[0];
+    } else if (a == "--far-score-threshold") {
+      const std::string v = value();
+      const auto colon = v.find(':');
+      if (colon == std::string::npos || v.find(':', colon + 1) != std::string::npos)
+        usage_error("--far-score-threshold needs R:S (metres:score), got '" + v + "'");
+      far_range = parse_numbers(a, v.substr(0, colon), 1)[0];
+      far_score = parse_numbers(a, v.substr(colon + 1), 1)[0];
+      if (!(far_range >= 0)) usage_error("--far-score-threshold: R must be a number of metres >= 0");
+      if (!(far_score >= 0 && far_score <= 1)) usage_error("--far-score-threshold: S must be a score in [0, 1]");
     } else if (a == "--refine-altitude") {
       refine.enabled = true;
     } else if (a == "--no-refine-altitude") {
@@ -224,6 +239,8 @@ int main(int argc, char** argv) {
     }
     Detector detector(weights, detector_options);
     if (!std::isnan(score_threshold)) detector.postprocess().post.score_threshold = score_threshold;
+    detector.postprocess().post.far_range_m = far_range;
+    detector.postprocess().post.far_score_threshold = far_score;
     live.window_s = frames.window_s;
     alerts::LiveOutputs live_out(live, std::cerr);
     std::vector<double> t_pillar, t_net, t_post;

@@ -3,8 +3,8 @@
 # Targets: test_pointpillars_postprocess (unit tests), test_pointpillars_postprocess_parity
 #          (against ppdrone.parity_dump; needs nlohmann_json).
 # Tests:   postprocess_anchors, postprocess_coder, postprocess_iou, postprocess_nms,
-#          postprocess_rules, postprocess_parity_fixture + postprocess_parity (skipped when
-#          SCATTERCONV_TORCH_PYTHON has no torch, or nlohmann_json is missing).
+#          postprocess_rules, postprocess_far_score, postprocess_parity_fixture + postprocess_parity
+#          (skipped when SCATTERCONV_TORCH_PYTHON has no torch, or nlohmann_json is missing).
 if(NOT TARGET pointpillars::postprocess)
   add_subdirectory(${CMAKE_CURRENT_SOURCE_DIR}/../../../examples/pointpillars_drone/postprocess
                    ${CMAKE_CURRENT_BINARY_DIR}/postprocess_lib)
@@ -26,6 +26,7 @@ add_test(NAME postprocess_coder COMMAND test_pointpillars_postprocess "[coder]")
 add_test(NAME postprocess_iou COMMAND test_pointpillars_postprocess "[iou]")
 add_test(NAME postprocess_nms COMMAND test_pointpillars_postprocess "[nms]")
 add_test(NAME postprocess_rules COMMAND test_pointpillars_postprocess "[post]")
+add_test(NAME postprocess_far_score COMMAND test_pointpillars_postprocess "[far_score]")
 
 # Parity with the PyTorch reference: the fixture runs ppdrone.parity_dump --tiny.
 set(SCATTERCONV_TORCH_PYTHON "/usr/bin/python3" CACHE FILEPATH "A python3 that has torch (Debian: python3-torch)")

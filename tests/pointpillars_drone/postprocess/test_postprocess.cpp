@@ -439,3 +439,129 @@ TEST_CASE("postprocess: empty input and bad sites", "[post]") {
   sizes.box.pop_back();
   CHECK_THROWS_AS(sizes.run(), std::invalid_argument);
 }
+
+// The far-range score rule (PostConfig::far_range_m / far_score_threshold; drone-detect
+// --far-score-threshold R:S). Tiny config: cell (y, x) centre (0.32 (x + 0.5), -10.24 + 0.32 (y + 0.5)),
+// anchor a = 6 is layer 3 at z = 0, a = 12 layer 6 at z = 3 (both 0 deg); zero box codes decode
+// to the anchor. Cell (32, 10): (3.36, 0.16), range 3.3638 m; cell (32, 60): (19.36, 0.16),
+// range 19.3607 m at z = 0, 19.5917 m at z = 3.
+TEST_CASE("far-range score rule: the box test", "[far_score]") {
+  PostConfig p;
+  CHECK_FALSE(far_score_rule_on(p));  // off by default
+  CHECK(std::isinf(p.far_range_m));
+  CHECK(passes_far_score_rule(p, box(300, 400, 0, 1.6, 1.6, 1, 0), 0.0));
+  p.far_range_m = 5.0;
+  p.far_score_threshold = 0.5;
+  CHECK(far_score_rule_on(p));
+  const Box3dF64 at5 = box(3, 4, 0, 1.6, 1.6, 1, 0);  // range exactly 5: not beyond
+  CHECK(passes_far_score_rule(p, at5, 0.1));
+  CHECK(passes_far_score_rule(p, box(3, 4, 0.01, 1.6, 1.6, 1, 0), 0.5));         // beyond, score == S
+  CHECK_FALSE(passes_far_score_rule(p, box(3, 4, 0.01, 1.6, 1.6, 1, 0), 0.499));  // beyond, below S
+  CHECK_FALSE(passes_far_score_rule(p, box(0, 0, -5.01, 1.6, 1.6, 1, 0), 0.3));   // 3D range: z counts
+  p.far_range_m = 4.999;
+  CHECK_FALSE(passes_far_score_rule(p, at5, 0.1));
+}
+
+TEST_CASE("far-range score rule: in postprocess", "[far_score]") {
+  FakeHead h({{32, 10}, {32, 60}});
+  h.logit(0, 6) = logit_of(0.4);  // near, 3.36 m
+  h.logit(1, 6) = logit_of(0.4);  // far, 19.36 m
+  const std::int64_t near_n = (32 * 64 + 10) * 14 + 6, far_n = (32 * 64 + 60) * 14 + 6;
+
+  SECTION("off by default: both kept") {
+    const auto d = h.run();
+    REQUIRE(d.size() == 2);
+  }
+  SECTION("beyond R a box needs score >= S, nearer ones do not") {
+    h.cfg.post.far_range_m = 15.0;
+    h.cfg.post.far_score_threshold = 0.5;
+    auto d = h.run();
+    REQUIRE(d.size() == 1);
+    CHECK(d[0].anchor_index == near_n);
+    CHECK(d[0].score == Approx(0.4).epsilon(1e-6));
+    h.logit(1, 6) = logit_of(0.6);  // the far box now passes, and ranks first
+    d = h.run();
+    REQUIRE(d.size() == 2);
+    CHECK(d[0].anchor_index == far_n);
+    CHECK(d[0].score == Approx(0.6).epsilon(1e-6));
+    CHECK(d[1].anchor_index == near_n);
+  }
+  SECTION("score exactly S is kept") {
+    h.logit(1, 6) = 0.0f;  // score 0.5 exactly
+    h.cfg.post.far_range_m = 15.0;
+    h.cfg.post.far_score_threshold = 0.5;
+    CHECK(h.run().size() == 2);
+    h.cfg.post.far_score_threshold = std::nextafter(0.5, 1.0);
+    const auto d = h.run();
+    REQUIRE(d.size() == 1);
+    CHECK(d[0].anchor_index == near_n);
+  }
+  SECTION("R between the two ranges; R beyond both keeps both") {
+    h.cfg.post.far_score_threshold = 0.9;
+    h.cfg.post.far_range_m = 19.36;  // 19.3607 is beyond
+    CHECK(h.run().size() == 1);
+    h.cfg.post.far_range_m = 19.361;  // not beyond
+    CHECK(h.run().size() == 2);
+  }
+}
+
+TEST_CASE("far-range score rule: the decoded 3D centre decides", "[far_score]") {
+  FakeHead h({{32, 60}});
+  h.cfg.post.nms_iou_threshold = 1.0;  // the same BEV square (IoU 1) is not suppressed
+  h.logit(0, 6) = logit_of(0.4);   // z = 0: range 19.3607
+  h.logit(0, 12) = logit_of(0.4);  // z = 3: range 19.5917
+  h.cfg.post.far_range_m = 19.5;
+  h.cfg.post.far_score_threshold = 0.9;
+  auto d = h.run();
+  REQUIRE(d.size() == 1);
+  CHECK(d[0].anchor == 6);
+  CHECK(d[0].box.z == Approx(0.0).margin(1e-6));
+  // Decoded, not the anchor: t_x = 0.25 moves the z = 0 box to x = 19.36 + 0.25 * 2.2627 = 19.9257
+  // (range 19.9263 > 19.5): dropped too.
+  h.code(0, 6)[0] = 0.25f;
+  CHECK(h.run().empty());
+  h.cfg.post.far_range_m = 20.0;  // both within 20 m
+  d = h.run();
+  REQUIRE(d.size() == 2);
+  CHECK(d[0].box.x == Approx(19.36 + 0.25 * std::sqrt(2 * 1.6 * 1.6)).epsilon(1e-6));
+}
+
+TEST_CASE("far-range score rule: applied before NMS", "[far_score]") {
+  // Neighbouring cells (IoU 2/3 > 0.1): the far one (19.36 m, score 0.45) suppresses the nearer
+  // one (19.04 m, 0.40) unless the rule removes it first.
+  FakeHead h({{32, 59}, {32, 60}});
+  h.logit(0, 6) = logit_of(0.40);
+  h.logit(1, 6) = logit_of(0.45);
+  auto d = h.run();
+  REQUIRE(d.size() == 1);
+  CHECK(d[0].anchor_index == (32 * 64 + 60) * 14 + 6);
+  h.cfg.post.far_range_m = 19.2;
+  h.cfg.post.far_score_threshold = 0.5;
+  d = h.run();
+  REQUIRE(d.size() == 1);
+  CHECK(d[0].anchor_index == (32 * 64 + 59) * 14 + 6);
+  CHECK(d[0].score == Approx(0.40).epsilon(1e-6));
+}
+
+TEST_CASE("far-range score rule: bad values", "[far_score]") {
+  FakeHead h({{32, 60}});
+  h.logit(0, 6) = logit_of(0.4);
+  h.cfg.post.far_range_m = -1.0;
+  CHECK_THROWS_AS(h.run(), std::invalid_argument);
+  h.cfg.post.far_range_m = std::numeric_limits<double>::quiet_NaN();
+  CHECK_THROWS_AS(h.run(), std::invalid_argument);
+  h.cfg.post.far_range_m = -std::numeric_limits<double>::infinity();
+  CHECK_THROWS_AS(h.run(), std::invalid_argument);
+  h.cfg.post.far_range_m = 10.0;
+  h.cfg.post.far_score_threshold = 1.5;
+  CHECK_THROWS_AS(h.run(), std::invalid_argument);
+  h.cfg.post.far_score_threshold = -0.1;
+  CHECK_THROWS_AS(h.run(), std::invalid_argument);
+  h.cfg.post.far_score_threshold = std::numeric_limits<double>::quiet_NaN();
+  CHECK_THROWS_AS(h.run(), std::invalid_argument);
+  h.cfg.post.far_range_m = 0.0;  // R = 0: every box away from the origin needs S
+  h.cfg.post.far_score_threshold = 0.39;
+  CHECK(h.run().size() == 1);
+  h.cfg.post.far_score_threshold = 0.41;
+  CHECK(h.run().empty());
+}

@@ -1,5 +1,6 @@
 // Post-processing of the drone detector's raw head outputs: sigmoid scores, score threshold,
-// decode, ordering, greedy BEV NMS (docs/postprocess.md; ppdrone/nms.py postprocess).
+// decode, ordering, greedy BEV NMS (docs/postprocess.md; ppdrone/nms.py postprocess), and the
+// optional far-range score rule (off by default; not in ppdrone).
 // Umbrella header: includes the anchors, the box coder, IoU and NMS.
 #pragma once
 
@@ -20,13 +21,41 @@
 
 namespace scatterconv::drone {
 
-/// The JSON config's `post` section.
+/// The JSON config's `post` section, and the far-range score rule (not in the config).
 struct PostConfig {
   double score_threshold = 0.3;
   int nms_pre_max = 1000;
   double nms_iou_threshold = 0.1;
   int max_detections = 100;
+  // Far-range score rule (drone-detect --far-score-threshold R:S; off by default: R = +inf): a
+  // decoded box whose centre lies more than far_range_m from the sensor origin (3D distance in
+  // the detector frame, the network's z, before any altitude refinement) also needs
+  // score >= far_score_threshold. Applied after decoding, before NMS (docs/postprocess.md).
+  double far_range_m = std::numeric_limits<double>::infinity();
+  double far_score_threshold = 0.0;
 };
+
+/// Whether the far-range rule is on (a finite far_range_m).
+inline bool far_score_rule_on(const PostConfig& post) { return std::isfinite(post.far_range_m); }
+
+/// Throws std::invalid_argument unless far_range_m is +inf (off) or finite and >= 0, and
+/// far_score_threshold is in [0, 1].
+inline void check_far_score_rule(const PostConfig& post) {
+  if (!(post.far_range_m >= 0))  // NaN and negative values, -inf included
+    throw std::invalid_argument("postprocess: far_range_m must be >= 0 or +inf (off), got " +
+                                std::to_string(post.far_range_m));
+  if (!(post.far_score_threshold >= 0.0 && post.far_score_threshold <= 1.0))
+    throw std::invalid_argument("postprocess: far_score_threshold must be in [0, 1], got " +
+                                std::to_string(post.far_score_threshold));
+}
+
+/// The far-range rule on one decoded box: true when it is kept (its centre within far_range_m
+/// of the origin, or its score >= far_score_threshold).
+inline bool passes_far_score_rule(const PostConfig& post, const Box3dF64& b, double score) {
+  if (!far_score_rule_on(post)) return true;
+  const double r = std::sqrt(b.x * b.x + b.y * b.y + b.z * b.z);
+  return !(r > post.far_range_m) || score >= post.far_score_threshold;
+}
 
 /// Everything post-processing needs (the `pillars`/`anchors`, `box_coder` and `post` sections).
 struct PostprocessConfig {
@@ -116,10 +145,18 @@ inline Box3dF64 decode_candidate(const PostprocessConfig& cfg, const HeadOutputs
 
 /// Detections of one frame, in rank order (docs/postprocess.md).
 inline std::vector<Detection> postprocess(const PostprocessConfig& cfg, const HeadOutputs& out) {
-  const std::vector<Candidate> cands = select_candidates(cfg, out);
+  check_far_score_rule(cfg.post);
+  std::vector<Candidate> cands = select_candidates(cfg, out);
   std::vector<Box3dF64> boxes;
   boxes.reserve(cands.size());
-  for (const Candidate& c : cands) boxes.push_back(decode_candidate(cfg, out, c));
+  std::size_t kept = 0;  // the far-range rule drops candidates here, keeping rank order
+  for (const Candidate& c : cands) {
+    const Box3dF64 b = decode_candidate(cfg, out, c);
+    if (!passes_far_score_rule(cfg.post, b, c.score)) continue;
+    boxes.push_back(b);
+    cands[kept++] = c;
+  }
+  cands.resize(kept);
   const std::size_t max_keep =
       cfg.post.max_detections < 0 ? boxes.size() : static_cast<std::size_t>(cfg.post.max_detections);
   const std::vector<std::size_t> keep = nms_bev_sorted(boxes, cfg.post.nms_iou_threshold, max_keep);
