@@ -153,6 +153,12 @@ class DataConfig:
     # its axis); a model trained on that draw puts every drone there (docs/model.md).
     layer_balance: float = 0.0
     val_frames: int = 0  # 0: one per validation background (synthetic source: no validation)
+    # Hard-negative mining by background (ppdrone/hard_negatives.py, docs/training.md): a JSON
+    # file of false-positive counts per training background (the scorer's output) and the share
+    # of training frames whose background is drawn from those with detections, in proportion
+    # to their counts, instead of the data order's (0: off, every frame as before).
+    hard_negatives: str = ""
+    hard_negative_share: float = 0.0
 
 
 @dataclass
@@ -277,6 +283,12 @@ class Config:
             raise ValueError("data.empty_fraction must be in [0, 1] and data.val_fraction in [0, 1)")
         if not 0.0 <= d.layer_balance <= 1.0:
             raise ValueError(f"data.layer_balance {d.layer_balance} must be in [0, 1]")
+        if not 0.0 <= d.hard_negative_share <= 1.0:
+            raise ValueError(f"data.hard_negative_share (--hard-negative-share) {d.hard_negative_share} must be in "
+                             f"[0, 1] (hard-negatives file: {d.hard_negatives or 'none'})")
+        if d.hard_negative_share > 0 and not d.hard_negatives:
+            raise ValueError(f"data.hard_negative_share (--hard-negative-share) {d.hard_negative_share} needs "
+                             f"data.hard_negatives (--hard-negatives FILE)")
         if d.min_points < 0 or d.euclid_pool < 1 or d.val_frames < 0 or d.instance_min_returns < 0:
             raise ValueError("data.min_points, val_frames, instance_min_returns >= 0 and data.euclid_pool >= 1 required")
         t = self.train

@@ -42,6 +42,7 @@ def main(argv=None) -> int:
     _, meta = load_file(args.weights)
     cfg = Config.from_json(meta["config"])
     cfg.data.twinset, cfg.data.val_frames = args.twinset, args.val_frames
+    cfg.data.hard_negatives, cfg.data.hard_negative_share = "", 0.0  # the weights' training option, not needed here
     model = load_model(args.weights)
     _, val, _ = make_datasets(cfg, 4)
     if val is None:

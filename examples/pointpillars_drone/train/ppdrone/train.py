@@ -51,7 +51,7 @@ from . import sparse
 LOSS_KEYS = ("loss", "cls_loss", "box_loss", "dir_loss")
 COUNT_KEYS = ("positives", "positives_active", "positives_lost_inactive", "gt_lost_inactive", "active_sites")
 STAT_KEYS = ("points_out_of_range", "points_over_pillar_limit", "pillars_over_limit", "points_in_dropped_pillars",
-             "gt_out_of_layers", "drones", "drones_hard", "drones_short")
+             "gt_out_of_layers", "drones", "drones_hard", "drones_short", "hard_negative_frames")
 EVAL_KEYS = ("tp", "fp", "fn", "hard", "ignored")
 
 
@@ -248,11 +248,29 @@ def make_datasets(cfg: Config, num_frames: Optional[int]):
                 "val_backgrounds": int(split["val"]["backgrounds"].size),
                 "train_instances": int(split["train"]["instances"].size),
                 "val_instances": int(split["val"]["instances"].size), "mode": dc.mode}
+        if dc.hard_negatives:
+            info["hard_negatives"] = use_hard_negatives(train.frames, ts, dc)
         return train, val, info
+    if dc.hard_negatives:
+        raise TrainSetupError(f"--hard-negatives {dc.hard_negatives}: hard negatives weight a twinset's backgrounds; "
+                              f"give --twinset")
     n = int(num_frames or tc.frames_per_epoch)
     train = SyntheticDroneDataset(cfg, n, seed=tc.seed)
     val = SyntheticDroneDataset(cfg, dc.val_frames, seed=tc.seed + 7919) if dc.val_frames > 0 else None
     return train, val, {"synthetic": True, "frames": n, "val_frames": dc.val_frames}
+
+
+def use_hard_negatives(frames, ts, dc) -> Dict:
+    """--hard-negatives FILE --hard-negative-share P: checks the file against the twinset and
+    the run's training backgrounds (ppdrone/hard_negatives.py) and hands its backgrounds with
+    detections to the training frames; returns the file's summary for the run's records."""
+    from .hard_negatives import HardNegativesError, load_for_training
+    try:
+        hb, counts, summary = load_for_training(dc.hard_negatives, ts, frames.backgrounds, dc.hard_negative_share)
+    except HardNegativesError as e:
+        raise TrainSetupError(str(e)) from None
+    frames.set_hard_negatives(hb, counts, dc.hard_negative_share)
+    return summary
 
 
 def set_epoch(ds, epoch: int) -> None:
@@ -415,11 +433,11 @@ def save_weights(path: str, model, cfg: Config, epoch: int, iteration: int, val)
 
 
 def save_checkpoint(path: str, model, opt, sched, cfg: Config, epoch: int, step_in_epoch: int, iteration: int,
-                    best: Optional[Dict] = None, global_batch: int = 0):
+                    best: Optional[Dict] = None, global_batch: int = 0, extra: Optional[Dict] = None):
     _atomic_save({"model": model.state_dict(), "optimizer": opt.state_dict(), "scheduler": sched.state_dict(),
                   "config": cfg.to_json(), "epoch": epoch, "step_in_epoch": step_in_epoch,
                   "iteration": iteration, "torch_rng": torch.get_rng_state(), "best": dict(best or {}),
-                  "global_batch": int(global_batch)}, path)
+                  "global_batch": int(global_batch), **(extra or {})}, path)
 
 
 def _mean(records: List[Dict], key: str) -> Optional[float]:
@@ -541,6 +559,9 @@ def run(cfg: Config, out_dir: str, device: str = "cpu", num_frames: Optional[int
         if ck.get("global_batch", gb) not in (0, gb):
             raise TrainSetupError(f"{ckpt_path} was written with a global batch of {ck['global_batch']} frames; this run "
                                   f"has {gb} ({ctx.world} x {bs}): resume with the same number of processes")
+        if ck.get("hard_negatives") != data_info.get("hard_negatives"):
+            raise TrainSetupError(f"{ckpt_path} was written with hard negatives {ck.get('hard_negatives')}; this run "
+                                  f"has {data_info.get('hard_negatives')} (the file changed?)")
         model.load_state_dict(ck["model"])
         opt.load_state_dict(ck["optimizer"])
         sched.load_state_dict(ck["scheduler"])
@@ -572,9 +593,11 @@ def run(cfg: Config, out_dir: str, device: str = "cpu", num_frames: Optional[int
     log_file = open(os.path.join(out_dir, "log.jsonl"), "a", encoding="utf-8") if ctx.main else None
     epochs_file = open(os.path.join(out_dir, "epochs.jsonl"), "a", encoding="utf-8") if ctx.main else None
 
+    ck_extra = {"hard_negatives": data_info["hard_negatives"]} if "hard_negatives" in data_info else None
+
     def checkpoint(ep, st):
         if ctx.main:
-            save_checkpoint(ckpt_path, model, opt, sched, cfg, ep, st, iteration, best, gb)
+            save_checkpoint(ckpt_path, model, opt, sched, cfg, ep, st, iteration, best, gb, extra=ck_extra)
         ctx.barrier()
 
     def out_of_time(need_s: float) -> bool:
@@ -741,6 +764,8 @@ def build_config(args) -> Config:
                               ("val_every", "train", "val_every"), ("mode", "data", "mode"),
                               ("val_fraction", "data", "val_fraction"), ("val_frames", "data", "val_frames"),
                               ("split_by", "data", "split_by"), ("layer_balance", "data", "layer_balance"),
+                              ("hard_negatives", "data", "hard_negatives"),
+                              ("hard_negative_share", "data", "hard_negative_share"),
                               ("tune_thresholds", "train", "tune_thresholds"),
                               ("min_points", "data", "min_points"), ("intensity_scale", "pillars", "intensity_scale")):
         v = getattr(args, arg)
@@ -772,6 +797,12 @@ def main(argv: List[str] = None) -> int:
     ap.add_argument("--layer-balance", type=float, metavar="B",
                     help="share of the drone draws balanced over altitude layers, 0..1 (default 0: uniform "
                          "over instances)")
+    ap.add_argument("--hard-negatives", metavar="FILE",
+                    help="false positives per training background (python3 -m ppdrone.hard_negatives) for "
+                         "--hard-negative-share")
+    ap.add_argument("--hard-negative-share", type=float, metavar="P",
+                    help="share of training frames, 0..1, whose background is drawn from those with detections in "
+                         "--hard-negatives FILE, in proportion to their counts (default 0: off)")
     ap.add_argument("--min-points", type=int, help="drones with fewer returns are hard cases (default 10)")
     ap.add_argument("--patience", type=int, help="early stopping: validated epochs without a better F1 (0: off)")
     ap.add_argument("--val-every", type=int, help="epochs between validations")

@@ -58,6 +58,7 @@ class ComposedFrame:
     background: int = -1
     phase: int = -1
     drones_requested: int = 0  # how many the plan asked for (fewer when no non-overlapping ones were left)
+    hard_negative: bool = False  # the background was a hard-negative draw (TwinsetFrames.set_hard_negatives)
 
     @property
     def track_ids(self) -> np.ndarray:
@@ -370,6 +371,29 @@ class TwinsetFrames:
         good = self.instances[ts.returns[self.instances] >= max(1, data_cfg.min_points)]
         self.pool = good[: data_cfg.euclid_pool]
         self.epoch = 0
+        self.hard = None  # (backgrounds, probabilities, share) of set_hard_negatives; None: off
+
+    def set_hard_negatives(self, backgrounds: Sequence[int], weights: Sequence[float], share: float) -> None:
+        """Hard-negative mining by background (ppdrone/hard_negatives.py checks the file): with
+        probability `share` a training frame's background is drawn from `backgrounds` with
+        probability proportional to `weights`, else it is the data order's as before. The draw
+        uses its own stream of the frame's generator (stream 2), so everything else about the
+        frame is drawn exactly as without it, and share 0 changes nothing."""
+        if self.split_name != "train":
+            raise ValueError(f"hard negatives weight training backgrounds only, not split {self.split_name!r}")
+        b = np.asarray(backgrounds, dtype=np.int64).reshape(-1)
+        w = np.asarray(weights, dtype=np.float64).reshape(-1)
+        if not 0.0 <= share <= 1.0:
+            raise ValueError(f"hard-negative share {share} must be in [0, 1]")
+        if share == 0:
+            self.hard = None
+            return
+        if b.size == 0 or b.shape != w.shape or not np.all(np.isfinite(w) & (w > 0)):
+            raise ValueError("hard negatives need >= 1 background, each with a finite weight > 0")
+        if not np.all(np.isin(b, self.backgrounds)):
+            raise ValueError(f"hard-negative backgrounds {sorted(set(b.tolist()) - set(self.backgrounds.tolist()))} "
+                             f"are not training backgrounds")
+        self.hard = (b, w / w.sum(), float(share))
 
     def __len__(self) -> int:
         return self.num_frames
@@ -382,6 +406,12 @@ class TwinsetFrames:
             e = 0  # fixed compositions
         rng = frame_rng(self.seed, self.split_name, e, index)
         b = int(self.backgrounds[index % self.backgrounds.size])
+        hard = False
+        if self.hard is not None and self.split_name == "train":
+            hb, hp, share = self.hard
+            hrng = frame_rng(self.seed, self.split_name, e, index, stream=2)
+            if hrng.random() < share:
+                b, hard = int(hb[hrng.choice(hb.size, p=hp)]), True
         lo, hi = self.cfg.drones_per_frame
         count = 0 if rng.random() < self.cfg.empty_fraction else int(rng.integers(lo, hi + 1))
         chosen = self.ts.plan(rng, b, self.instances, count, self.cfg.layer_balance if self.split_name == "train" else 0.0)
@@ -395,6 +425,7 @@ class TwinsetFrames:
         else:
             f = self.ts.compose(b, chosen)
         f.drones_requested = count
+        f.hard_negative = hard
         return f
 
 
@@ -435,6 +466,7 @@ try:  # the Dataset needs torch; the reader and composer above do not
             targets.stats["drones"] = int(frame.boxes.shape[0])
             targets.stats["drones_hard"] = int((~easy).sum())
             targets.stats["drones_short"] = int(frame.drones_requested - frame.boxes.shape[0])
+            targets.stats["hard_negative_frames"] = int(frame.hard_negative)
             return {"frame": frame, "pillars": pillars, "targets": targets}
 except ImportError:  # pragma: no cover - numpy-only use
     pass
