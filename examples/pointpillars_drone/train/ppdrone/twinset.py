@@ -407,7 +407,7 @@ class TwinsetFrames:
         rng = frame_rng(self.seed, self.split_name, e, index)
         b = int(self.backgrounds[index % self.backgrounds.size])
         hard = False
-        if self.hard is not None and self.split_name == "train":
+        if self.hard is not None:  # set only on the training split (set_hard_negatives)
             hb, hp, share = self.hard
             hrng = frame_rng(self.seed, self.split_name, e, index, stream=2)
             if hrng.random() < share:
