@@ -5,7 +5,17 @@
 #        [--init-weights FILE.safetensors] [--fit-epochs] [--val-every 2] [--workers 10]
 #        [--run-dir build-train/run] [--resume] [--fake [--fake-preset tiny|default]]
 #        [--log-every 10] [--no-cudnn-benchmark] [--snapshots K] [--cpu]
-#        [-- more ppdrone.train options, e.g. --amp]
+#        [--mine-hard-negatives T] [-- more ppdrone.train options, e.g. --amp]
+#
+# --twinset takes a directory or a gzipped tar of one (DIR.tgz / DIR.tar.gz holding one folder
+# with backgrounds.safetensors and instances.safetensors): a twinset compresses ~4x (sky and
+# water are runs of zero ranges), so 2,000 backgrounds (146 MB) travel in a 36 MB archive;
+# it is unpacked into build-train/twinset on the GPU machine.
+# --mine-hard-negatives T (needs --init-weights): before training, ppdrone.hard_negatives
+# scores every training background of the twinset with the init weights on the GPU at score
+# threshold T (no drone inserted: every detection is a false positive) and the run gets
+# --hard-negatives of that file; give the share after --, e.g. --hard-negative-share 0.3
+# (the trainer's split options after -- are passed to the scorer too, so the file fits).
 #
 # Interpreter: $PYTHON, else python3 if it imports torch, else /opt/torch/.venv/bin/python3
 # (the GPU machine's torch 2.x with CUDA; no network there). The script prints
@@ -78,6 +88,7 @@ val_every=2
 init_weights=""
 cudnn_benchmark=(--cudnn-benchmark)
 snapshots=0
+mine=""
 extra=()
 while [ $# -gt 0 ]; do
   case "$1" in
@@ -96,8 +107,9 @@ while [ $# -gt 0 ]; do
     --init-weights) init_weights=${2:?--init-weights needs a file}; shift 2 ;;
     --no-cudnn-benchmark) cudnn_benchmark=(); shift ;;
     --snapshots) snapshots=${2:?--snapshots needs a count}; shift 2 ;;
+    --mine-hard-negatives) mine=${2:?--mine-hard-negatives needs a score threshold}; shift 2 ;;
     --) shift; extra=("$@"); break ;;
-    -h|--help) sed -n '2,63p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,75p' "$0"; exit 0 ;;
     *) echo "train_gpu.sh: unknown option '$1' (see --help)" >&2; exit 2 ;;
   esac
 done
@@ -112,6 +124,10 @@ fi
 root=$(pwd)
 if [ ! -d "$root/examples/pointpillars_drone/train/ppdrone" ]; then
   echo "train_gpu.sh: run me from the repository root (no examples/pointpillars_drone/train/ppdrone in $root)" >&2
+  exit 2
+fi
+if [ -n "$mine" ] && [ -z "$init_weights" ]; then
+  echo "train_gpu.sh: --mine-hard-negatives scores the backgrounds with the --init-weights model: give --init-weights" >&2
   exit 2
 fi
 if [ -n "$init_weights" ] && [ -n "$resume" ]; then
@@ -176,6 +192,26 @@ if [ -z "$twinset" ]; then
   exit 2
 fi
 case "$twinset" in /*) ts_abs=$twinset ;; *) ts_abs=$root/$twinset ;; esac
+case "$ts_abs" in
+  *.tgz|*.tar.gz)
+    if [ ! -f "$ts_abs" ]; then
+      say "train_gpu.sh: $ts_abs not found (did the archive travel? name it in the call's carry)"
+      exit 2
+    fi
+    unpack=$root/build-train/twinset
+    rm -rf "$unpack" && mkdir -p "$unpack"
+    if ! tar xzf "$ts_abs" -C "$unpack"; then
+      say "train_gpu.sh: $ts_abs: not a gzipped tar (tar xzf failed)"
+      exit 2
+    fi
+    inner=$(find "$unpack" -name backgrounds.safetensors -printf '%h\n' | head -2)
+    if [ "$(printf '%s\n' "$inner" | grep -c .)" != 1 ]; then
+      say "train_gpu.sh: $ts_abs must hold exactly one folder with backgrounds.safetensors (found: ${inner:-none})"
+      exit 2
+    fi
+    say "twinset archive $ts_abs unpacked into $inner"
+    ts_abs=$inner ;;
+esac
 for f in backgrounds.safetensors instances.safetensors; do
   if [ ! -f "$ts_abs/$f" ]; then
     say "train_gpu.sh: $ts_abs/$f not found (did the twinset travel? it must be tracked or untracked-not-ignored, or carried)"
@@ -197,6 +233,29 @@ fi
 common=(--twinset "$ts_abs" --device "$device" --workers "$workers" "${cudnn_benchmark[@]}")
 cd examples/pointpillars_drone/train
 start=$(date +%s)
+if [ -n "$mine" ]; then
+  # The scorer must take the same training split as the run: pass the trainer's split options.
+  split_args=()
+  for ((i = 0; i < ${#extra[@]}; ++i)); do
+    case "${extra[i]}" in
+      --val-fraction|--split-by) split_args+=("${extra[i]}" "${extra[i+1]}"); i=$((i + 1)) ;;
+      --val-scenes)
+        split_args+=(--val-scenes)
+        while ((i + 1 < ${#extra[@]})) && [[ "${extra[i+1]}" != --* ]]; do split_args+=("${extra[i+1]}"); i=$((i + 1)); done ;;
+    esac
+  done
+  hn=$run_dir/hard_negatives.json
+  say "mining hard negatives: every training background scored by $iw_abs at $mine on $device"
+  # (its per-10-backgrounds progress lines are dropped from the log; the summary line stays)
+  "$PYTHON" -m ppdrone.hard_negatives --twinset "$ts_abs" --weights "$iw_abs" --threshold "$mine" \
+    --device "$device" --out "$hn" "${split_args[@]}" 2>&1 | { grep -v '^[0-9]*/[0-9]* backgrounds' || true; } | tee -a "$log"
+  if [ "${PIPESTATUS[0]}" != 0 ]; then
+    say "train_gpu.sh: hard-negative mining failed (above): nothing trained"
+    exit 2
+  fi
+  [ -f "$hn" ] || { say "train_gpu.sh: the scorer wrote no $hn: nothing trained"; exit 2; }
+  extra+=(--hard-negatives "$hn")
+fi
 if [ "$fit_epochs" = 1 ] && [ -z "$resume" ]; then
   probe=$run_dir/../probe
   rm -rf "$probe"

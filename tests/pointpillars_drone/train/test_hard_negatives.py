@@ -134,6 +134,22 @@ def test_scorer_default_threshold_and_a_sample(twinset, weights, tmp_path, ts):
         hn.load_for_training(out, ts, train_backgrounds(ts), 0.3)
 
 
+def test_scorer_device_option(twinset, weights, tmp_path, scored, capsys):
+    out = str(tmp_path / "dev.json")
+    with pytest.raises(SystemExit):
+        score(["--twinset", twinset, "--weights", weights, "--out", out, "--device", "tpu"])
+    assert "--device must be cpu or cuda[:N], got 'tpu'" in capsys.readouterr().err
+    if not torch.cuda.is_available():  # this machine: a named error, exit 2, no file
+        assert score(["--twinset", twinset, "--weights", weights, "--out", out, "--device", "cuda"]) == 2
+        assert "--device cuda: torch sees no CUDA device" in capsys.readouterr().err
+        assert not os.path.exists(out)
+    # --device cpu, said explicitly, gives the default's file (the same detections).
+    assert score(["--twinset", twinset, "--weights", weights, "--out", out, "--threshold", str(THRESHOLD),
+                  "--device", "cpu"]) == 0
+    a, b = json.load(open(out)), json.load(open(scored))
+    assert a["device"] == "cpu" and a["backgrounds"] == b["backgrounds"]
+
+
 # ---- the sampler ----------------------------------------------------------------------------
 def test_share_one_draws_only_backgrounds_with_detections_in_proportion(ts, twinset, tmp_path):
     train = train_backgrounds(ts)

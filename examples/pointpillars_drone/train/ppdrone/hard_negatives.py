@@ -156,20 +156,25 @@ def load_for_training(path: str, ts, train_backgrounds: Sequence[int], share: fl
 
 
 # ---- step 1: the scorer ----------------------------------------------------------------------
-def score_backgrounds(model, cfg, ts, backgrounds: Sequence[int], threshold: float, log=None) -> List[Dict]:
+def score_backgrounds(model, cfg, ts, backgrounds: Sequence[int], threshold: float, log=None,
+                      device: str = "cpu") -> List[Dict]:
     """Per background: the detections of `model` (eval mode, its config `cfg`) on the frame
-    with no drone inserted, at score >= threshold."""
+    with no drone inserted, at score >= threshold. `device` "cuda" runs the network on the GPU
+    (the device tool's machine mines a whole twinset within a training call; the CPU takes
+    ~4 s a background)."""
     import torch
     from .anchors import make_anchors
+    from .train import to_device
     from .config import Config
     from .data_synthetic import collate
     from .nms import postprocess
     from .pillars import pillarize
     pcfg = Config.from_json(cfg.to_json())
     pcfg.post.score_threshold = float(threshold)
-    anchors = make_anchors(cfg, dtype=torch.float32)
+    anchors = make_anchors(cfg, dtype=torch.float32).to(device)
     rows = []
     t0 = time.time()
+    model.to(device)
     model.eval()
     with torch.no_grad():
         for k, b in enumerate(backgrounds):
@@ -181,7 +186,7 @@ def score_backgrounds(model, cfg, ts, backgrounds: Sequence[int], threshold: flo
             row = {"index": b, "detections": 0, "max_score": None, "scene": ts.scenes[b],
                    "max_anchor_score": None, "boxes": []}
             if pillars.num_pillars > 0:
-                batch = collate([{"frame": frame, "pillars": pillars, "targets": None}])
+                batch = to_device(collate([{"frame": frame, "pillars": pillars, "targets": None}]), device)
                 out = model(batch["features"], batch["num_points"], batch["coords"], 1)
                 dets = postprocess(pcfg, out, anchors, 1)[0]
                 row["detections"] = int(dets.shape[0])
@@ -226,6 +231,7 @@ def main(argv: Optional[List[str]] = None) -> int:
     ap.add_argument("--max-backgrounds", type=int, help="score only the split's first N backgrounds (a sample: "
                                                         "the trainer refuses such a file)")
     ap.add_argument("--threads", type=int, help="torch CPU threads")
+    ap.add_argument("--device", default="cpu", help="torch device of the network: cpu (default) or cuda")
     args = ap.parse_args(argv)
     import torch
     from .config import Config, DataConfig
@@ -236,6 +242,11 @@ def main(argv: Optional[List[str]] = None) -> int:
         torch.set_num_threads(args.threads)
     if args.max_backgrounds is not None and args.max_backgrounds < 1:
         ap.error(f"--max-backgrounds must be >= 1, got {args.max_backgrounds}")
+    if args.device not in ("cpu", "cuda") and not args.device.startswith("cuda:"):
+        ap.error(f"--device must be cpu or cuda[:N], got {args.device!r}")
+    if args.device.startswith("cuda") and not torch.cuda.is_available():
+        print(f"ppdrone.hard_negatives: error: --device {args.device}: torch sees no CUDA device", file=sys.stderr)
+        return 2
     try:
         ts = Twinset(args.twinset)
         _, meta = load_file(args.weights)
@@ -262,14 +273,14 @@ def main(argv: Optional[List[str]] = None) -> int:
     log(f"scoring {todo.size} of the {bgs.size} {args.split} backgrounds of {args.twinset} with {args.weights} "
         f"({meta.get('dtype')}) at threshold {threshold:g}, {torch.get_num_threads()} torch threads")
     t0 = time.time()
-    rows = score_backgrounds(model, cfg, ts, todo, threshold, log)
+    rows = score_backgrounds(model, cfg, ts, todo, threshold, log, device=args.device)
     seconds = time.time() - t0
     doc = {"format": FILE_FORMAT, "twinset": args.twinset, "weights": args.weights, "threshold": threshold,
            "num_backgrounds": ts.num_backgrounds, "backgrounds_sha256": backgrounds_fingerprint(ts),
            "split": {"name": args.split, "val_fraction": dc.val_fraction, "split_by": dc.split_by,
                      "val_scenes": list(dc.val_scenes), "backgrounds": int(bgs.size)},
            "complete": bool(todo.size == bgs.size), "post": dict(vars(cfg.post), score_threshold=threshold),
-           "torch_threads": torch.get_num_threads(), "seconds": round(seconds, 3),
+           "torch_threads": torch.get_num_threads(), "device": args.device, "seconds": round(seconds, 3),
            "seconds_per_background": round(seconds / max(1, todo.size), 4),
            "summary": summarize_rows(rows), "backgrounds": rows}
     os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
