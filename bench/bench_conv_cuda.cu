@@ -513,10 +513,14 @@ struct SparseBackbone {
 };
 
 template <class T>
-void bench_sparse_backbone(benchmark::State& state, bool uniform, bool graph, bool capped = false) {
+// pdl true: the kernels launched with PDL (cuda::Context::programmatic_launch, off by default),
+// to measure what it gives.
+void bench_sparse_backbone(benchmark::State& state, bool uniform, bool graph, bool capped = false,
+                           bool pdl = false) {
   const bool half = std::is_same<T, __half>::value;
   SparseBackbone<T> net(scene(64, uniform));
   net.ctx.site_count = scu::SiteCount::device;
+  net.ctx.programmatic_launch = pdl;
   net.run();
   SCATTERCONV_CUDA_CHECK(cudaStreamSynchronize(g_stream));
   if (capped) {  // capacities of 1.25 x the sites + 64, in 256s (the detector network's rule)
@@ -636,7 +640,7 @@ void bench_sparse_backbone(benchmark::State& state, bool uniform, bool graph, bo
   }
   report(state,
          std::string("backbone sparse ") + type_name<T>() + (uniform ? " uniform" : " lidar") +
-             (graph ? (capped ? " graph capped" : " graph") : " eager"),
+             (graph ? (capped ? " graph capped" : " graph") : " eager") + (pdl ? " PDL" : ""),
          us, flops, bytes, half);
 }
 
@@ -793,6 +797,12 @@ void register_all() {
       if (graph) {
         reg("backbone/sparse/fp32/" + sfx + "-capped", [=](benchmark::State& s) { bench_sparse_backbone<float>(s, uniform, true, true); });
         reg("backbone/sparse/fp16/" + sfx + "-capped", [=](benchmark::State& s) { bench_sparse_backbone<__half>(s, uniform, true, true); });
+        if (!uniform) {
+          reg("backbone/sparse/fp32/" + sfx + "-capped-pdl",
+              [=](benchmark::State& s) { bench_sparse_backbone<float>(s, uniform, true, true, true); });
+          reg("backbone/sparse/fp16/" + sfx + "-capped-pdl",
+              [=](benchmark::State& s) { bench_sparse_backbone<__half>(s, uniform, true, true, true); });
+        }
       }
     }
 #if defined(SCATTERCONV_BENCH_CUDNN)

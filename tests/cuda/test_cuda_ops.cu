@@ -15,6 +15,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <iterator>
+#include <memory>
 #include <random>
 #include <set>
 #include <string>
@@ -180,6 +181,8 @@ void poison(scu::DeviceSparseTensor<T>& t) {
   if (t.coords.data())
     SCATTERCONV_CUDA_CHECK(cudaMemset(t.coords.data(), 0xFF, sizeof(int32_t) * t.coords.capacity()));
   SCATTERCONV_CUDA_CHECK(cudaMemset(t.count.data(), 0xFF, sizeof(int32_t)));
+  // The memsets ran on the legacy stream, which a non-blocking stream does not wait for.
+  SCATTERCONV_CUDA_CHECK(cudaDeviceSynchronize());
 }
 
 enum class Op { sparse, submanifold, transposed };
@@ -356,9 +359,19 @@ void compare_op(scu::Context& ctx, Op op, SparseTensor<float> in, int cout, cons
   ctx.fused_gemm_epilogue = true;
 }
 
+// On a non-blocking stream of its own, with programmatic_launch on (off by default): where the
+// device has it, the operators launch with PDL there (launch.cuh keeps plain launches on the
+// legacy default stream), so the randomized cases cover the PDL path.
 template <class T>
 void randomized(Op op, int configs) {
-  scu::Context ctx;
+  cudaStream_t stream = nullptr;
+  SCATTERCONV_CUDA_CHECK(cudaStreamCreateWithFlags(&stream, cudaStreamNonBlocking));
+  struct StreamGuard {
+    cudaStream_t s;
+    ~StreamGuard() { cudaStreamDestroy(s); }
+  } guard{stream};
+  scu::Context ctx(stream);
+  ctx.programmatic_launch = true;
   for (int i = 0; i < configs; ++i) {
     const auto p = random_params(op);
     const int batch = uniform_int(1, 3), h = uniform_int(4, 40), w = uniform_int(4, 40);
@@ -699,6 +712,126 @@ TEMPLATE_TEST_CASE("steady-state calls allocate nothing; a captured graph replay
   cudaGraphDestroy(graph);
   ctx.set_stream(nullptr);
   cudaStreamDestroy(stream);
+}
+
+// Programmatic dependent launch (launch.cuh): each kernel launched while the one before it runs,
+// waiting on the device for its inputs. A kernel that touched memory before its wait would race
+// with its predecessor; the outputs would then differ from plain launches now and then. So: a
+// chain of every operator kind, eager and replayed from a graph many times on new frames, with
+// PDL against the same chain launched plainly (bitwise) and against the CPU.
+TEMPLATE_TEST_CASE("programmatic launches give the outputs of plain launches, eager and replayed",
+                   "[cuda][pdl]", float, __half) {
+  const bool half = std::is_same<TestType, __half>::value;
+  const int cin = 16, cmid = 64;
+  Conv2dParams down;
+  down.stride = {2, 2};
+  down.padding = {1, 1};
+  Conv2dParams sub;
+  sub.padding = {1, 1};
+  Conv2dParams up;
+  up.kernel = {2, 2};
+  up.stride = {2, 2};
+  auto w1 = random_vector(9 * cin * cmid), w2 = random_vector(9 * cmid * cmid),
+       w3 = random_vector(9 * cmid * cmid), w4 = random_vector(4 * cmid * cin), b = random_vector(cmid);
+  if (half)
+    for (auto* v : {&w1, &w2, &w3, &w4, &b}) round_to_half(*v);
+  const DeviceArray<TestType> dw1(w1), dw2(w2), dw3(w3), dw4(w4), db(b);
+  const int64_t capacity = 900;
+  struct Chain {
+    scu::Context ctx;
+    cudaStream_t stream = nullptr;
+    scu::DeviceSparseTensor<TestType> in, a, b, c, d, cat;
+    scu::DeviceSiteIndex index;
+    cudaGraphExec_t exec = nullptr;
+  };
+  std::unique_ptr<Chain> runs[2];  // [0]: PDL, [1]: plain
+  for (int k = 0; k < 2; ++k) {
+    runs[k] = std::make_unique<Chain>();
+    SCATTERCONV_CUDA_CHECK(cudaStreamCreateWithFlags(&runs[k]->stream, cudaStreamNonBlocking));
+    runs[k]->ctx.set_stream(runs[k]->stream);
+    runs[k]->ctx.site_count = scu::SiteCount::device;
+    runs[k]->ctx.programmatic_launch = k == 0;
+  }
+  const bool supported = runs[0]->ctx.programmatic_launch_supported();
+  std::printf("programmatic dependent launch: %s\n",
+              supported ? "supported here: the PDL chain uses it"
+                        : "not supported here (below sm_90 or CUDA 12.3): both chains launch plainly");
+  CHECK(runs[0]->ctx.programmatic() == supported);
+  CHECK_FALSE(runs[1]->ctx.programmatic());
+  auto chain = [&](Chain& r) {
+    scu::ConvOptions o;
+    o.relu = true;
+    o.output_index = &r.index;
+    scu::sparse_conv2d_into(r.ctx, r.in, dw1.get(), db.get(), cmid, down, r.a, o);
+    scu::submanifold_conv2d_into(r.ctx, r.a, r.index, dw2.get(), db.get(), cmid, sub, r.b, o);
+    scu::submanifold_conv2d_into(r.ctx, r.b, r.index, dw3.get(), db.get(), cmid, sub, r.c, o);
+    scu::ConvOptions u;
+    u.input_index = &r.index;
+    scu::sparse_conv_transpose2d_into(r.ctx, r.c, dw4.get(), nullptr, cin, up, r.d, u);
+    scu::sparse_concat_into<TestType>(r.ctx, {&r.d, &r.in}, r.cat);
+  };
+  auto reference = [&](SparseTensor<float> host) {
+    if (half) round_to_half(host.features);
+    auto m = sc::cpu::sparse_conv2d(host, w1.data(), b.data(), cmid, down, true);
+    if (half) round_to_half(m.features);
+    auto m2 = sc::cpu::submanifold_conv2d(m, w2.data(), b.data(), cmid, sub, true);
+    if (half) round_to_half(m2.features);
+    auto m3 = sc::cpu::submanifold_conv2d(m2, w3.data(), b.data(), cmid, sub, true);
+    if (half) round_to_half(m3.features);
+    auto d = sc::cpu::sparse_conv_transpose2d(m3, w4.data(), nullptr, cin, up, false);
+    if (half) round_to_half(d.features);
+    return sc::sparse_concat<float>({&d, &host});
+  };
+  auto load = [&](Chain& r, const SparseTensor<float>& host) {
+    scu::to_device(r.ctx, convert<TestType>(host), r.in, true, capacity);
+    r.in.num_sites = -1;  // the graph reads the count from the device
+  };
+  auto compare = [&](const SparseTensor<float>& host) {
+    const auto p = scu::to_host(runs[0]->ctx, runs[0]->cat), q = scu::to_host(runs[1]->ctx, runs[1]->cat);
+    REQUIRE(p.coords == q.coords);
+    REQUIRE(to_float(p.features) == to_float(q.features));  // bitwise (no NaN: check_same below)
+    check_same(p, reference(host));
+  };
+  // Eager: the first calls size every buffer; then frames of other densities.
+  for (double density : {0.3, 0.05, 0.2}) {
+    const auto f = random_tensor(1, 48, 40, cin, density);
+    REQUIRE(f.num_sites() <= capacity);
+    for (auto& r : runs) {
+      load(*r, f);
+      chain(*r);
+      if (r->cat.features.data()) poison(r->cat);
+      load(*r, f);
+      chain(*r);
+      r->ctx.synchronize();
+    }
+    compare(f);
+  }
+  for (auto& r : runs) {
+    cudaGraph_t graph;
+    SCATTERCONV_CUDA_CHECK(cudaStreamBeginCapture(r->stream, cudaStreamCaptureModeGlobal));
+    chain(*r);
+    SCATTERCONV_CUDA_CHECK(cudaStreamEndCapture(r->stream, &graph));
+    SCATTERCONV_CUDA_CHECK(cudaGraphInstantiateWithFlags(&r->exec, graph, 0));
+    SCATTERCONV_CUDA_CHECK(cudaGraphDestroy(graph));
+  }
+  // Replays on new frames, each graph launched three times back to back before the check (a
+  // replay racing with the one before it would show too).
+  for (int frame = 0; frame < 24; ++frame) {
+    const auto f = random_tensor(1, 48, 40, cin, 0.02 + 0.3 * uniform_real(0.f, 1.f));
+    REQUIRE(f.num_sites() <= capacity);
+    for (auto& r : runs) {
+      load(*r, f);
+      poison(r->cat);
+      for (int rep = 0; rep < 3; ++rep) SCATTERCONV_CUDA_CHECK(cudaGraphLaunch(r->exec, r->stream));
+      SCATTERCONV_CUDA_CHECK(cudaStreamSynchronize(r->stream));
+    }
+    compare(f);
+  }
+  for (auto& r : runs) {
+    cudaGraphExecDestroy(r->exec);
+    r->ctx.set_stream(nullptr);
+    cudaStreamDestroy(r->stream);
+  }
 }
 
 // ---- capped capacities (ConvOptions / ConcatOptions::max_output_sites) --------------------

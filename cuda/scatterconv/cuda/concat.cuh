@@ -34,6 +34,7 @@ struct ConcatArgs {
 
 template <class T>
 __global__ void concat_gather_kernel(ConcatArgs<T> a, int64_t rows) {
+  enter_dependent_grid();
   const int64_t e = int64_t(blockIdx.x) * blockDim.x + threadIdx.x;
   const int64_t row = e / a.total;
   if (row >= rows || row >= *a.count) return;
@@ -51,6 +52,7 @@ __global__ void concat_gather_kernel(ConcatArgs<T> a, int64_t rows) {
 // per element, and whole 16-byte loads and stores (the detector's concat: 3 x 128 channels).
 template <class T>
 __global__ void concat_gather_vec_kernel(ConcatArgs<T> a, int64_t rows) {
+  enter_dependent_grid();
   constexpr int V = int(16 / sizeof(T));
   const int chunks = a.total / V;
   const int64_t e = int64_t(blockIdx.x) * blockDim.x + threadIdx.x;
@@ -155,14 +157,14 @@ void sparse_concat_into(Context& ctx, const std::vector<const DeviceSparseTensor
   const int64_t rows = out.rows();
   if (rows == 0) return;
   if (detail::concat_vectorizable(a)) {
-    detail::concat_gather_vec_kernel<T><<<detail::blocks_for(rows * (a.total / int(16 / sizeof(T)))),
-                                          detail::kThreads, 0, ctx.stream()>>>(a, rows);
-    SCATTERCONV_CUDA_CHECK_LAUNCH("concat_gather_vec_kernel");
+    detail::launch_kernel(ctx.programmatic(), detail::concat_gather_vec_kernel<T>,
+                          detail::blocks_for(rows * (a.total / int(16 / sizeof(T)))),
+                          detail::kThreads, 0, ctx.stream(), "concat_gather_vec_kernel", a, rows);
     return;
   }
-  detail::concat_gather_kernel<T><<<detail::blocks_for(rows * a.total), detail::kThreads, 0,
-                                    ctx.stream()>>>(a, rows);
-  SCATTERCONV_CUDA_CHECK_LAUNCH("concat_gather_kernel");
+  detail::launch_kernel(ctx.programmatic(), detail::concat_gather_kernel<T>,
+                        detail::blocks_for(rows * a.total), detail::kThreads, 0, ctx.stream(),
+                        "concat_gather_kernel", a, rows);
 }
 
 }  // namespace scatterconv::cuda

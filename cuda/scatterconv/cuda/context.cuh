@@ -16,6 +16,7 @@
 
 #include "scatterconv/cuda/buffer.cuh"
 #include "scatterconv/cuda/error.cuh"
+#include "scatterconv/cuda/launch.cuh"
 #include "scatterconv/cuda/lt_gemm.cuh"
 
 namespace scatterconv::cuda {
@@ -54,7 +55,8 @@ struct DeviceSiteIndex {
 
 namespace detail {
 struct Workspace {
-  DeviceBuffer<int32_t> mask;           // the 0/1 site mask of a grid
+  DeviceBuffer<int32_t> mask;           // the 0/1 site mask of a grid, and the site scan's state
+  bool mask_clean = false;              // mask known to be all zero (sites.cuh, begin_marks)
   DeviceBuffer<unsigned char> scan_tmp; // CUB's scan scratch
   DeviceBuffer<float> products;         // gemm_scatter: N x (taps x Cout) products
   DeviceBuffer<float> accum;            // gemm_scatter: fp32 accumulator of the scatter;
@@ -86,6 +88,7 @@ class Context {
     sm_count_ = prop.multiProcessorCount;
     cc_major_ = prop.major;
     cc_minor_ = prop.minor;
+    programmatic_supported_ = detail::programmatic_launch_supported(compute_capability());
     SCATTERCONV_CUBLAS_CHECK(cublasCreate(&cublas_));
     SCATTERCONV_CUBLAS_CHECK(cublasSetStream(cublas_, stream_));
 #if defined(CUBLAS_VER_MAJOR) && CUBLAS_VER_MAJOR >= 12
@@ -147,6 +150,15 @@ class Context {
   // an eager call over the exact count and a graph over the capacity can differ in it (and in
   // the last bits of fp16 results: the fp32 sum order of the two groups).
   int tiled_tap_groups = 0;
+  // The operators' own kernels launched with programmatic dependent launch (launch.cuh): each
+  // launched while its predecessor still runs, waiting on the device for its inputs. Takes
+  // effect where programmatic_launch_supported() (sm_90+, CUDA 12.3+); false: plain launches.
+  // Results are the same either way (same kernels, same order of every sum). Off by default:
+  // measured on an H100 (docs/cuda.md, run 8), the capped fp16 backbone took 680 us with it
+  // against 654 us without, fp32 1,719 against 1,717.
+  bool programmatic_launch = false;
+  bool programmatic() const { return programmatic_launch && programmatic_supported_; }
+  bool programmatic_launch_supported() const { return programmatic_supported_; }
 
   detail::Workspace ws;  // scratch memory; public for the library's own headers
 
@@ -154,6 +166,7 @@ class Context {
   cudaStream_t stream_ = nullptr;
   cublasHandle_t cublas_ = nullptr;
   int sm_count_ = 0, cc_major_ = 0, cc_minor_ = 0;
+  bool programmatic_supported_ = false;
 };
 
 }  // namespace scatterconv::cuda

@@ -37,6 +37,7 @@ __global__ void gather_rows_kernel(const T* __restrict__ x, int cin,
                                    const int32_t* __restrict__ out_coords,
                                    const int32_t* __restrict__ out_count, int64_t rows,
                                    TapGeometry inv, T* __restrict__ gathered) {
+  enter_dependent_grid();
   const int taps = inv.taps();
   const int vecs = cin / V;
   const int64_t e = int64_t(blockIdx.x) * blockDim.x + threadIdx.x;
@@ -77,15 +78,10 @@ void gather_gemm_conv(Context& ctx, const T* x, int cin, const DeviceSiteIndex& 
   constexpr int V = kGatherVec<T>;
   const bool vec = cin % V == 0;
   const int64_t threads = out_rows * taps * (vec ? cin / V : cin);
-  if (vec)
-    gather_rows_kernel<T, V><<<blocks_for(threads), kThreads, 0, s>>>(
-        x, cin, in_index.grid.data(), in_index.height, in_index.width, out_coords, out_count,
-        out_rows, inv, g);
-  else
-    gather_rows_kernel<T, 1><<<blocks_for(threads), kThreads, 0, s>>>(
-        x, cin, in_index.grid.data(), in_index.height, in_index.width, out_coords, out_count,
-        out_rows, inv, g);
-  SCATTERCONV_CUDA_CHECK_LAUNCH("gather_rows_kernel");
+  launch_kernel(ctx.programmatic(), vec ? gather_rows_kernel<T, V> : gather_rows_kernel<T, 1>,
+                blocks_for(threads), kThreads, 0, s, "gather_rows_kernel", x, cin,
+                in_index.grid.data(), in_index.height, in_index.width, out_coords, out_count,
+                out_rows, inv, g);
 
   // Column-major view: out^T (Cout x rows) = W^T (Cout x depth, ld Cout) * G^T (depth x rows).
   cublasComputeType_t compute = CUBLAS_COMPUTE_32F;
@@ -110,9 +106,9 @@ void gather_gemm_conv(Context& ctx, const T* x, int cin, const DeviceSiteIndex& 
                                         Num<T>::cuda_type, cout, g, Num<T>::cuda_type, int(depth),
                                         &beta, ctx.ws.accum.data(), CUDA_R_32F, cout, compute,
                                         CUBLAS_GEMM_DEFAULT));
-  epilogue_kernel<T><<<blocks_for(out_rows * cout), kThreads, 0, s>>>(
-      ctx.ws.accum.data(), bias, relu, out_count, out_rows, cout, out);
-  SCATTERCONV_CUDA_CHECK_LAUNCH("epilogue_kernel");
+  launch_kernel(ctx.programmatic(), epilogue_kernel<T>, blocks_for(out_rows * cout), kThreads, 0,
+                s, "epilogue_kernel", ctx.ws.accum.data(), bias, relu, out_count, out_rows, cout,
+                out);
 }
 
 }  // namespace scatterconv::cuda::detail

@@ -41,6 +41,7 @@ __global__ void scatter_products_kernel(const float* __restrict__ products,
                                         TapGeometry g, int cout,
                                         const int32_t* __restrict__ out_index,
                                         float* __restrict__ accum) {
+  enter_dependent_grid();
   const int taps = g.taps();
   const int64_t e = int64_t(blockIdx.x) * blockDim.x + threadIdx.x;
   const int64_t rt = e / cout;
@@ -63,6 +64,7 @@ template <class T>
 __global__ void epilogue_kernel(const float* __restrict__ accum, const T* __restrict__ bias,
                                 bool relu, const int32_t* __restrict__ count_out, int64_t rows,
                                 int cout, T* __restrict__ out) {
+  enter_dependent_grid();
   const int64_t e = int64_t(blockIdx.x) * blockDim.x + threadIdx.x;
   if (e >= rows * cout || (count_out && e / cout >= *count_out)) return;
   float v = accum[e];
@@ -79,6 +81,7 @@ __global__ void scatter_store_kernel(const float* __restrict__ products,
                                      const int32_t* __restrict__ count_in, int64_t rows,
                                      TapGeometry g, int cout, const int32_t* __restrict__ out_index,
                                      const T* __restrict__ bias, bool relu, T* __restrict__ out) {
+  enter_dependent_grid();
   const int taps = g.taps();
   const int64_t e = int64_t(blockIdx.x) * blockDim.x + threadIdx.x;
   const int64_t rt = e / cout;
@@ -124,22 +127,20 @@ void gemm_scatter_conv(Context& ctx, const DeviceSparseTensor<T>& in, const T* w
                   ctx.ws.products.data());
     const int64_t elems = in_rows * cols;
     if (one_to_one) {
-      scatter_store_kernel<T><<<blocks_for(elems), kThreads, 0, s>>>(
-          ctx.ws.products.data(), in.coords.data(), in.count.data(), in_rows, g, cout,
-          out_index.grid.data(), bias, relu, out);
-      SCATTERCONV_CUDA_CHECK_LAUNCH("scatter_store_kernel");
+      launch_kernel(ctx.programmatic(), scatter_store_kernel<T>, blocks_for(elems), kThreads, 0, s,
+                    "scatter_store_kernel", ctx.ws.products.data(), in.coords.data(),
+                    in.count.data(), in_rows, g, cout, out_index.grid.data(), bias, relu, out);
       return;
     }
-    scatter_products_kernel<true><<<blocks_for(elems), kThreads, 0, s>>>(
-        ctx.ws.products.data(), in.coords.data(), in.count.data(), in_rows, g, cout,
-        out_index.grid.data(), ctx.ws.accum.data());
-    SCATTERCONV_CUDA_CHECK_LAUNCH("scatter_products_kernel");
+    launch_kernel(ctx.programmatic(), scatter_products_kernel<true>, blocks_for(elems), kThreads, 0,
+                  s, "scatter_products_kernel", ctx.ws.products.data(), in.coords.data(),
+                  in.count.data(), in_rows, g, cout, out_index.grid.data(), ctx.ws.accum.data());
   }
   if (one_to_one) return;  // no input: no output sites either
   if (out_rows > 0) {
-    epilogue_kernel<T><<<blocks_for(out_rows * cout), kThreads, 0, s>>>(
-        ctx.ws.accum.data(), bias, relu, out_count, out_rows, cout, out);
-    SCATTERCONV_CUDA_CHECK_LAUNCH("epilogue_kernel");
+    launch_kernel(ctx.programmatic(), epilogue_kernel<T>, blocks_for(out_rows * cout), kThreads,
+                  0, s, "epilogue_kernel", ctx.ws.accum.data(), bias, relu, out_count, out_rows,
+                  cout, out);
   }
 }
 

@@ -35,6 +35,7 @@ struct OneToOneArgs {
 template <int WM, int WN, int FM, int FN, int BK, int STAGES>
 __global__ void __launch_bounds__(WM * WN * 32) one_to_one_f16_kernel(OneToOneArgs a) {
 #if !defined(__CUDA_ARCH__) || __CUDA_ARCH__ >= 700
+  enter_dependent_grid();
   using Tile = WmmaTile<WM, WN, FM, FN, BK>;
   constexpr int BM = Tile::BM, BN = Tile::BN, NT = Tile::NT;
   constexpr int LDA = Tile::LDA, LDB = Tile::LDB, LDC = Tile::LDC;
@@ -97,9 +98,9 @@ inline bool one_to_one_aligned(const void* x, const void* w, const void* out) {
 }
 
 template <int FN, int WN, int BK>
-void launch_one_to_one_f16(dim3 grid, cudaStream_t s, const OneToOneArgs& a) {
-  one_to_one_f16_kernel<2, WN, 1, FN, BK, 3><<<grid, 2 * WN * 32, 0, s>>>(a);
-  SCATTERCONV_CUDA_CHECK_LAUNCH("one_to_one_f16_kernel");
+void launch_one_to_one_f16(bool programmatic, dim3 grid, cudaStream_t s, const OneToOneArgs& a) {
+  launch_kernel(programmatic, one_to_one_f16_kernel<2, WN, 1, FN, BK, 3>, grid, 2 * WN * 32, 0, s,
+                "one_to_one_f16_kernel", a);
 }
 
 // 32 input rows x 64, 32 or 16 product columns a block (the widest that divides cout), 64 input
@@ -109,10 +110,10 @@ inline void one_to_one_f16(Context& ctx, const OneToOneArgs& a, int64_t in_rows)
   const int bn = a.cout % 64 == 0 ? 64 : a.cout % 32 == 0 ? 32 : 16;
   const dim3 grid(unsigned((in_rows + 31) / 32), unsigned(int64_t(a.g.taps()) * a.cout / bn));
   cudaStream_t s = ctx.stream();
-  const bool k64 = a.cin >= 64;
-  if (bn == 64) k64 ? launch_one_to_one_f16<2, 2, 64>(grid, s, a) : launch_one_to_one_f16<2, 2, 32>(grid, s, a);
-  else if (bn == 32) k64 ? launch_one_to_one_f16<1, 2, 64>(grid, s, a) : launch_one_to_one_f16<1, 2, 32>(grid, s, a);
-  else k64 ? launch_one_to_one_f16<1, 1, 64>(grid, s, a) : launch_one_to_one_f16<1, 1, 32>(grid, s, a);
+  const bool k64 = a.cin >= 64, p = ctx.programmatic();
+  if (bn == 64) k64 ? launch_one_to_one_f16<2, 2, 64>(p, grid, s, a) : launch_one_to_one_f16<2, 2, 32>(p, grid, s, a);
+  else if (bn == 32) k64 ? launch_one_to_one_f16<1, 2, 64>(p, grid, s, a) : launch_one_to_one_f16<1, 2, 32>(p, grid, s, a);
+  else k64 ? launch_one_to_one_f16<1, 1, 64>(p, grid, s, a) : launch_one_to_one_f16<1, 1, 32>(p, grid, s, a);
 }
 
 }  // namespace scatterconv::cuda::detail

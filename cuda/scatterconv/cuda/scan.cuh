@@ -32,11 +32,18 @@
 // runs, a word holds epoch e (published in this launch), e - 1 (the last launch's), or is still
 // zero (a fresh state, flag 0: not published); e - 1 and e differ mod 2^30, so comparing the
 // epoch for equality is exact. (The 64-bit ticket does not wrap.) All of this needs a launch to
-// start only once the previous launch on the state has taken all its tickets, which stream
-// order gives. Programmatic Dependent Launch, or anything else that lets a launch's blocks start
-// earlier, breaks it: a block of the later launch could take a ticket of the earlier one's
-// range and run that launch's tile with its own Op and n, and the earlier launch's last blocks
-// would take tickets of the next epoch. Nothing here uses it.
+// take its first ticket only once the previous launch on the state has taken all its tickets,
+// which stream order gives. With programmatic dependent launch (launch.cuh) a launch's blocks
+// start while the kernel before it still runs, so the ticket is taken only after
+// enter_dependent_grid(): by then every earlier grid in the stream has completed (each waited
+// on its own predecessor before releasing the next), the previous launch on the state included.
+//
+// One-shot states (launch_scan_apply with a `done` word; the site passes, sites.cuh, whose tile
+// count changes from pass to pass): the launch starts from a zeroed state (ticket and status
+// words, epoch 0), and the last block to finish zeroes them again, and `done`, so that the next
+// launch on the same words, of any tile count that fits them, needs no memset. Each block adds
+// 1 to `done` after its last access to the state (fenced); the one that brings it to `tiles`
+// knows every other block is finished with it.
 #pragma once
 
 #include <cub/block/block_scan.cuh>
@@ -50,6 +57,7 @@
 
 #include "scatterconv/cuda/buffer.cuh"
 #include "scatterconv/cuda/error.cuh"
+#include "scatterconv/cuda/launch.cuh"
 
 namespace scatterconv::cuda::detail {
 
@@ -103,28 +111,12 @@ __device__ inline int32_t scan_look_back(unsigned long long* status, int tile, u
   return prefix;
 }
 
-// Launch with exactly `tiles` blocks of kScanThreads threads, tiles x kScanTile >= n, and the
-// same `tiles` in every launch on `state` (see the top of the file).
-template <class Op>
-__global__ void __launch_bounds__(kScanThreads)
-    scan_apply_kernel(Op op, int64_t n, unsigned long long* state, int tiles) {
+// One tile of scan_apply_kernel: scan, look back, epilogue.
+template <class Op, class Storage>
+__device__ inline void scan_tile(const Op& op, int64_t n, unsigned long long* status, int tile,
+                                 unsigned epoch, int64_t last, int last_tile, Storage& scan_storage,
+                                 int32_t& s_prefix) {
   using BlockScan = cub::BlockScan<int32_t, kScanThreads>;
-  __shared__ typename BlockScan::TempStorage scan_storage;
-  __shared__ unsigned long long s_ticket;
-  __shared__ int32_t s_prefix;
-  if (threadIdx.x == 0) s_ticket = atomicAdd(state, 1ull);  // every block, even past n
-  __syncthreads();
-  const unsigned long long ticket = s_ticket;
-  const int tile = int(ticket % unsigned(tiles));
-  const unsigned epoch = unsigned(ticket / unsigned(tiles)) & kScanEpochMask;
-  unsigned long long* const status = state + 1;
-  const int64_t last = n > 0 ? n - 1 : 0;  // the item whose thread calls finish
-  const int last_tile = int(last / kScanTile);
-  // A tile past the items: its word gets this epoch (the wrap argument); no tile reads it.
-  if (tile > last_tile) {
-    if (threadIdx.x == 0) atomicExch(status + tile, scan_status_word(epoch, kScanAggregate, 0));
-    return;
-  }
   const int64_t first = int64_t(tile) * kScanTile + int64_t(threadIdx.x) * kScanItems;
   int32_t v[kScanItems];
   int32_t sum = 0;
@@ -151,13 +143,60 @@ __global__ void __launch_bounds__(kScanThreads)
   if (tile == last_tile && int(threadIdx.x) == int((last % kScanTile) / kScanItems)) op.finish(x);
 }
 
+// Launch with exactly `tiles` blocks of kScanThreads threads, tiles x kScanTile >= n, and the
+// same `tiles` in every launch on `state` (see the top of the file); done: null, or the word
+// of a one-shot state (zeroed state at the launch, zeroed again by its last block).
+template <class Op>
+__global__ void __launch_bounds__(kScanThreads)
+    scan_apply_kernel(Op op, int64_t n, unsigned long long* state, int tiles,
+                      unsigned long long* done) {
+  using BlockScan = cub::BlockScan<int32_t, kScanThreads>;
+  __shared__ typename BlockScan::TempStorage scan_storage;
+  __shared__ unsigned long long s_ticket;
+  __shared__ int32_t s_prefix;
+  enter_dependent_grid();
+  if (threadIdx.x == 0) s_ticket = atomicAdd(state, 1ull);  // every block, even past n
+  __syncthreads();
+  const unsigned long long ticket = s_ticket;
+  const int tile = int(ticket % unsigned(tiles));
+  const unsigned epoch = unsigned(ticket / unsigned(tiles)) & kScanEpochMask;
+  unsigned long long* const status = state + 1;
+  const int64_t last = n > 0 ? n - 1 : 0;  // the item whose thread calls finish
+  const int last_tile = int(last / kScanTile);
+  // A tile past the items: its word gets this epoch (the wrap argument); no tile reads it.
+  if (tile > last_tile) {
+    if (threadIdx.x == 0) atomicExch(status + tile, scan_status_word(epoch, kScanAggregate, 0));
+  } else {
+    scan_tile(op, n, status, tile, epoch, last, last_tile, scan_storage, s_prefix);
+  }
+  if (done) {  // a one-shot state: the last block out zeroes it for the next launch
+    __shared__ bool s_last;
+    __syncthreads();  // the whole block is past its accesses to the state
+    if (threadIdx.x == 0) {
+      __threadfence();
+      s_last = atomicAdd(done, 1ull) == static_cast<unsigned long long>(tiles) - 1;
+    }
+    __syncthreads();
+    if (s_last) {
+      __threadfence();
+      for (int i = int(threadIdx.x); i <= tiles; i += kScanThreads) state[i] = 0;
+      if (threadIdx.x == 0) *done = 0;
+    }
+  }
+}
+
 // One launch on a caller-managed state (1 + tiles words, zeroed before its first launch, every
 // launch with the same tiles). No allocation, no synchronisation: graph-capturable.
 // Throws std::invalid_argument, launching nothing, when n is negative, more than the tiles hold,
 // or more than the int32 prefix sums hold.
+// programmatic: launched with PDL (launch.cuh; where the device and runtime have it).
+// done: null (the state's tile count is fixed, epochs keep launches apart), or a word of a
+// one-shot state: state and done zero at the launch, zeroed again by its last block, so that
+// launches of any tile count (state holding 1 + tiles words) follow each other on it.
 template <class Op>
 void launch_scan_apply(unsigned long long* state, int tiles, int64_t n, const Op& op,
-                       cudaStream_t stream) {
+                       cudaStream_t stream, bool programmatic = false,
+                       unsigned long long* done = nullptr) {
   static_assert(std::is_trivially_copyable<Op>::value,
                 "scan_apply: Op is copied to the kernel by value");
   // The sums of 0/1 values reach n: beyond INT32_MAX they would wrap (BlockScan, prefix +
@@ -170,8 +209,8 @@ void launch_scan_apply(unsigned long long* state, int tiles, int64_t n, const Op
     throw std::invalid_argument("scatterconv::cuda::scan_apply: n = " + std::to_string(n) +
                                 " items on " + std::to_string(tiles) + " tiles of " +
                                 std::to_string(kScanTile));
-  scan_apply_kernel<Op><<<unsigned(tiles), kScanThreads, 0, stream>>>(op, n, state, tiles);
-  SCATTERCONV_CUDA_CHECK_LAUNCH("scan_apply_kernel");
+  launch_kernel(programmatic, scan_apply_kernel<Op>, unsigned(tiles), kScanThreads, 0, stream,
+                "scan_apply_kernel", op, n, state, tiles, done);
 }
 
 // The state of scan_apply launches: the ticket and the status words of a fixed tile count,
@@ -229,7 +268,8 @@ class ScanBuffer {
 // std::invalid_argument when n is negative, more than the buffer holds (reserve first: the
 // tile count is the buffer's, the same in every launch) or more than INT32_MAX (see the top).
 template <class Op>
-void scan_apply(ScanBuffer& buf, int64_t n, const Op& op, cudaStream_t stream) {
+void scan_apply(ScanBuffer& buf, int64_t n, const Op& op, cudaStream_t stream,
+                bool programmatic = false) {
   if (buf.tiles() == 0)
     throw std::invalid_argument(
         "scatterconv::cuda::scan_apply: the ScanBuffer has no tiles (reserve it first)");
@@ -238,7 +278,7 @@ void scan_apply(ScanBuffer& buf, int64_t n, const Op& op, cudaStream_t stream) {
                                 " items, the ScanBuffer holds 0 .. " +
                                 std::to_string(buf.max_items()) + " (" +
                                 std::to_string(buf.tiles()) + " tiles)");
-  launch_scan_apply(buf.state(), buf.tiles(), n, op, stream);
+  launch_scan_apply(buf.state(), buf.tiles(), n, op, stream, programmatic);
 }
 
 }  // namespace scatterconv::cuda::detail

@@ -37,6 +37,7 @@ template <int = 0>
 __global__ void index_from_coords_kernel(const int32_t* __restrict__ coords,
                                          const int32_t* __restrict__ count, int64_t bound,
                                          int height, int width, int32_t* __restrict__ grid) {
+  enter_dependent_grid();
   const int64_t r = int64_t(blockIdx.x) * blockDim.x + threadIdx.x;
   if (r >= bound || r >= *count) return;
   const int32_t* c = coords + 3 * r;
@@ -48,6 +49,7 @@ template <int = 0>
 __global__ void mark_reached_kernel(const int32_t* __restrict__ coords,
                                     const int32_t* __restrict__ count, int64_t bound,
                                     TapGeometry g, int32_t* __restrict__ mask) {
+  enter_dependent_grid();
   const int taps = g.taps();
   const int64_t e = int64_t(blockIdx.x) * blockDim.x + threadIdx.x;
   const int64_t r = e / taps;
@@ -65,10 +67,12 @@ __global__ void mark_reached_kernel(const int32_t* __restrict__ coords,
 // order) fit the output: the others get -1 in the index and no coords, the count is clamped to
 // the capacity and *overflow is set, so that no later kernel indexes past the output's buffers
 // and the caller learns the output is incomplete. total (optional) receives the unclamped count.
-// The scan's state (ticket, tile status words) is zeroed with the mask (begin_marks): every
-// pass is a fresh state's first launch, whatever its tile count.
+// The mask and the scan's one-shot state (ticket, tile status words, done; scan.cuh) share one
+// zeroed buffer (begin_marks), which every pass leaves zeroed again: apply clears each mask
+// entry after reading it, and the scan's last block clears its state. So the next pass, of any
+// grid size, needs no memset.
 struct CompactSitesOp {
-  const int32_t* mask;
+  int32_t* mask;
   int32_t* index;
   int64_t plane;  // height x width
   int width;
@@ -79,6 +83,7 @@ struct CompactSitesOp {
   int32_t* overflow;
   __device__ int32_t value(int64_t k) const { return mask[k]; }
   __device__ void apply(int64_t k, int32_t row, int32_t m) const {
+    if (m) mask[k] = 0;  // read by value(k) in this thread only, before
     if (m && row < capacity) {
       const int64_t yx = k % plane;
       coords[3 * int64_t(row)] = int32_t(k / plane);
@@ -181,10 +186,10 @@ void build_site_index(Context& ctx, const DeviceSparseTensor<T>& t, DeviceSiteIn
                                          sizeof(int32_t) * size_t(index.cells()), ctx.stream()));
   const int64_t rows = t.rows();
   if (rows == 0) return;
-  detail::index_from_coords_kernel<0><<<detail::blocks_for(rows), detail::kThreads, 0,
-                                        ctx.stream()>>>(t.coords.data(), t.count.data(), rows,
-                                                        t.height, t.width, index.grid.data());
-  SCATTERCONV_CUDA_CHECK_LAUNCH("index_from_coords_kernel");
+  detail::launch_kernel(ctx.programmatic(), detail::index_from_coords_kernel<0>,
+                        detail::blocks_for(rows), detail::kThreads, 0, ctx.stream(),
+                        "index_from_coords_kernel", t.coords.data(), t.count.data(), rows,
+                        t.height, t.width, index.grid.data());
 }
 
 namespace detail {
@@ -195,28 +200,37 @@ namespace detail {
 // optional device ints). With SiteCount::host the unclamped count is copied back (one
 // synchronisation): out.num_sites and index.num_sites get it clamped to the capacity and it is
 // returned. With SiteCount::device both are -1 and so is the return value.
-// The mask's buffer also holds the scan's state (scan.cuh: a ticket and the tile status words,
-// after the mask, 8-byte aligned), so that one memset clears both.
+// The mask's buffer also holds the scan's one-shot state (scan.cuh: a ticket, the tile status
+// words and the done word, after the mask, 8-byte aligned). It is all zero between passes: a
+// pass's scan leaves it so (CompactSitesOp, scan.cuh). So begin_marks clears it only where the
+// host cannot vouch for that: a buffer just grown, or a pass that marked and did not finish
+// (ws.mask_clean false); the frames of a graph or of steady eager calls get no memset.
 inline size_t mask_ints(int64_t cells) {
-  return size_t(cells + 1) / 2 * 2 + 2 * (1 + size_t(scan_tiles(cells)));
+  return size_t(cells + 1) / 2 * 2 + 2 * (2 + size_t(scan_tiles(cells)));
 }
 inline unsigned long long* scan_state(Context& ctx, int64_t cells) {
   return reinterpret_cast<unsigned long long*>(ctx.ws.mask.data() + size_t(cells + 1) / 2 * 2);
 }
 
 inline void begin_marks(Context& ctx, int64_t cells) {
-  ctx.ws.mask.reserve(mask_ints(cells));
-  SCATTERCONV_CUDA_CHECK(
-      cudaMemsetAsync(ctx.ws.mask.data(), 0, sizeof(int32_t) * mask_ints(cells), ctx.stream()));
+  const size_t ints = mask_ints(cells);
+  if (ints > ctx.ws.mask.capacity()) {  // a new buffer (reserve frees the old one)
+    ctx.ws.mask.reserve(ints);
+    ctx.ws.mask_clean = false;
+  }
+  if (!ctx.ws.mask_clean)
+    SCATTERCONV_CUDA_CHECK(cudaMemsetAsync(ctx.ws.mask.data(), 0,
+                                           sizeof(int32_t) * ctx.ws.mask.capacity(), ctx.stream()));
+  ctx.ws.mask_clean = false;  // until this pass's scan is enqueued (finish_marks)
 }
 
 template <class T>
 void mark_reached(Context& ctx, const DeviceSparseTensor<T>& in, const TapGeometry& g) {
   const int64_t rows = in.rows();
   if (rows == 0) return;
-  mark_reached_kernel<0><<<blocks_for(rows * g.taps()), kThreads, 0, ctx.stream()>>>(
-      in.coords.data(), in.count.data(), rows, g, ctx.ws.mask.data());
-  SCATTERCONV_CUDA_CHECK_LAUNCH("mark_reached_kernel");
+  launch_kernel(ctx.programmatic(), mark_reached_kernel<0>, blocks_for(rows * g.taps()), kThreads,
+                0, ctx.stream(), "mark_reached_kernel", in.coords.data(), in.count.data(), rows, g,
+                ctx.ws.mask.data());
 }
 
 template <class U>
@@ -230,8 +244,11 @@ int64_t finish_marks(Context& ctx, DeviceSiteIndex& index, DeviceSparseTensor<U>
     const CompactSitesOp op{ctx.ws.mask.data(), index.grid.data(),
                             int64_t(index.height) * index.width, index.width, out.capacity,
                             out.coords.data(), out.count.data(), total, overflow};
-    launch_scan_apply(scan_state(ctx, cells), int(scan_tiles(cells)), cells, op, s);
+    unsigned long long* state = scan_state(ctx, cells);
+    const int tiles = int(scan_tiles(cells));
+    launch_scan_apply(state, tiles, cells, op, s, ctx.programmatic(), state + 1 + tiles);
   }
+  ctx.ws.mask_clean = true;  // the scan (or, with no cells, nothing) leaves mask and state zero
   const int64_t n = host ? read_count(ctx, total) : -1;
   out.num_sites = host ? std::min(n, out.capacity) : -1;
   index.num_sites = out.num_sites;

@@ -65,11 +65,14 @@ struct DeviceDenseTensor {
 namespace detail {
 
 template <int = 0>
-__global__ void set_count_kernel(int32_t* count, int32_t value) { *count = value; }
+__global__ void set_count_kernel(int32_t* count, int32_t value) {
+  enter_dependent_grid();
+  *count = value;
+}
 
 inline void set_device_count(Context& ctx, int32_t* count, int64_t value) {
-  set_count_kernel<0><<<1, 1, 0, ctx.stream()>>>(count, int32_t(value));
-  SCATTERCONV_CUDA_CHECK_LAUNCH("set_count_kernel");
+  launch_kernel(ctx.programmatic(), set_count_kernel<0>, 1, 1, 0, ctx.stream(), "set_count_kernel",
+                count, int32_t(value));
 }
 
 // The device count of a tensor, read back (synchronises the stream).

@@ -119,6 +119,7 @@ __device__ inline void mma_f32(const float (*As)[BM + 4], const float (*Bs)[BN],
 template <int BM, int BN, int BK, int TM, int TN>
 __global__ void __launch_bounds__((BM / TM) * (BN / TN))
     tiled_conv_f32_kernel(TiledArgs<float> a) {
+  enter_dependent_grid();
   constexpr int NT = (BM / TM) * (BN / TN);
   extern __shared__ int32_t s_dyn[];
   __shared__ __align__(16) float As[2][BK][BM + 4];
@@ -240,6 +241,7 @@ __global__ void __launch_bounds__((BM / TM) * (BN / TN))
 template <int WM, int WN, int FM, int FN, int BK, int STAGES, int G>
 __global__ void __launch_bounds__(WM * WN * 32 * G) tiled_conv_f16_kernel(TiledArgs<__half> a) {
 #if !defined(__CUDA_ARCH__) || __CUDA_ARCH__ >= 700
+  enter_dependent_grid();
   static_assert(G == 1 || G == 2, "1 or 2 tap groups");
   using Tile = WmmaTile<WM, WN, FM, FN, BK>;
   constexpr int BM = Tile::BM, BN = Tile::BN, NTG = Tile::NT, NT = NTG * G;
@@ -377,11 +379,10 @@ inline bool tiled_supported(const Context& ctx, int taps, bool half) {
   return prologue_smem(taps, 64) <= kTiledMaxDynamicSmem;
 }
 
-template <class Kernel, class T>
-void launch_tiled(Kernel kernel, dim3 grid, int threads, size_t smem, cudaStream_t s,
-                  const TiledArgs<T>& a) {
-  kernel<<<grid, threads, smem, s>>>(a);
-  SCATTERCONV_CUDA_CHECK_LAUNCH("tiled_conv kernel");
+template <class T>
+void launch_tiled(bool programmatic, void (*kernel)(TiledArgs<T>), dim3 grid, int threads,
+                  size_t smem, cudaStream_t s, const TiledArgs<T>& a) {
+  launch_kernel(programmatic, kernel, grid, threads, smem, s, "tiled_conv kernel", a);
 }
 
 // Picks a tile shape: narrow tiles for few output channels, short tiles when there are too
@@ -396,48 +397,49 @@ inline void tiled_conv(Context& ctx, const TiledArgs<float>& a, int64_t out_rows
   const dim3 grid(unsigned((out_rows + bm - 1) / bm), unsigned((a.cout + bn - 1) / bn));
   const size_t smem = prologue_smem(taps, bm);
   cudaStream_t s = ctx.stream();
+  const bool p = ctx.programmatic();
   if (tall && !narrow)
-    launch_tiled(tiled_conv_f32_kernel<64, 64, 16, 4, 4>, grid, 256, smem, s, a);
+    launch_tiled(p, tiled_conv_f32_kernel<64, 64, 16, 4, 4>, grid, 256, smem, s, a);
   else if (tall)
-    launch_tiled(tiled_conv_f32_kernel<64, 32, 16, 4, 4>, grid, 128, smem, s, a);
+    launch_tiled(p, tiled_conv_f32_kernel<64, 32, 16, 4, 4>, grid, 128, smem, s, a);
   else if (!narrow)
-    launch_tiled(tiled_conv_f32_kernel<32, 64, 16, 4, 4>, grid, 128, smem, s, a);
+    launch_tiled(p, tiled_conv_f32_kernel<32, 64, 16, 4, 4>, grid, 128, smem, s, a);
   else
-    launch_tiled(tiled_conv_f32_kernel<32, 32, 16, 4, 4>, grid, 64, smem, s, a);
+    launch_tiled(p, tiled_conv_f32_kernel<32, 32, 16, 4, 4>, grid, 64, smem, s, a);
 }
 
 // One tile shape; a shape whose G x S stages would pass 48 KiB of static shared memory (the
 // host never picks it: `fits` below) is not instantiated and takes 2 stages, one group.
 // Returns the tap groups of the kernel it launched.
 template <int WM, int WN, int FM, int FN, int BK, int S, int G>
-int launch_tiled_f16(dim3 grid, size_t smem, cudaStream_t s, const TiledArgs<__half>& a) {
+int launch_tiled_f16(bool p, dim3 grid, size_t smem, cudaStream_t s, const TiledArgs<__half>& a) {
   constexpr int bm = WM * FM * 16, bn = WN * FN * 16, threads = WM * WN * 32;
   if constexpr (G * wmma_tile_smem(bm, bn, BK, S) <= 48 * 1024) {
-    launch_tiled(tiled_conv_f16_kernel<WM, WN, FM, FN, BK, S, G>, grid, threads * G, smem, s, a);
+    launch_tiled(p, tiled_conv_f16_kernel<WM, WN, FM, FN, BK, S, G>, grid, threads * G, smem, s, a);
     return G;
   } else {
-    launch_tiled(tiled_conv_f16_kernel<WM, WN, FM, FN, BK, 2, 1>, grid, threads, smem, s, a);
+    launch_tiled(p, tiled_conv_f16_kernel<WM, WN, FM, FN, BK, 2, 1>, grid, threads, smem, s, a);
     return 1;
   }
 }
 
 template <int BK, int S, int G>
-int tiled_conv_f16(const TiledArgs<__half>& a, bool tall, int bn, dim3 grid, size_t smem, cudaStream_t s) {
+int tiled_conv_f16(bool p, const TiledArgs<__half>& a, bool tall, int bn, dim3 grid, size_t smem, cudaStream_t s) {
   if (tall) {  // many blocks: never two groups (tiled_conv below)
-    if (bn == 64) return launch_tiled_f16<2, 2, 2, 2, BK, S, 1>(grid, smem, s, a);
-    if (bn == 32) return launch_tiled_f16<2, 2, 2, 1, BK, S, 1>(grid, smem, s, a);
-    return launch_tiled_f16<2, 1, 2, 1, BK, S, 1>(grid, smem, s, a);
+    if (bn == 64) return launch_tiled_f16<2, 2, 2, 2, BK, S, 1>(p, grid, smem, s, a);
+    if (bn == 32) return launch_tiled_f16<2, 2, 2, 1, BK, S, 1>(p, grid, smem, s, a);
+    return launch_tiled_f16<2, 1, 2, 1, BK, S, 1>(p, grid, smem, s, a);
   }
-  if (bn == 64) return launch_tiled_f16<2, 2, 1, 2, BK, S, G>(grid, smem, s, a);
-  if (bn == 32) return launch_tiled_f16<2, 2, 1, 1, BK, S, G>(grid, smem, s, a);
-  return launch_tiled_f16<2, 1, 1, 1, BK, S, G>(grid, smem, s, a);
+  if (bn == 64) return launch_tiled_f16<2, 2, 1, 2, BK, S, G>(p, grid, smem, s, a);
+  if (bn == 32) return launch_tiled_f16<2, 2, 1, 1, BK, S, G>(p, grid, smem, s, a);
+  return launch_tiled_f16<2, 1, 1, 1, BK, S, G>(p, grid, smem, s, a);
 }
 
 template <int BK, int S>
-int tiled_conv_f16(const TiledArgs<__half>& a, bool tall, int bn, int groups, dim3 grid, size_t smem,
-                   cudaStream_t s) {
-  if (groups == 2) return tiled_conv_f16<BK, S, 2>(a, tall, bn, grid, smem, s);
-  return tiled_conv_f16<BK, S, 1>(a, tall, bn, grid, smem, s);
+int tiled_conv_f16(bool p, const TiledArgs<__half>& a, bool tall, int bn, int groups, dim3 grid,
+                   size_t smem, cudaStream_t s) {
+  if (groups == 2) return tiled_conv_f16<BK, S, 2>(p, a, tall, bn, grid, smem, s);
+  return tiled_conv_f16<BK, S, 1>(p, a, tall, bn, grid, smem, s);
 }
 
 // The __half tile's columns: 16, 32 or 64, the narrowest that holds cout (up to 64).
@@ -500,10 +502,11 @@ inline void tiled_conv(Context& ctx, const TiledArgs<__half>& a, int64_t out_row
   else pick(1, bk, st);
   cudaStream_t s = ctx.stream();
   int launched = 1;  // the groups of the kernel launched (the tests read the count below)
-  if (bk == 64 && st == 3) launched = tiled_conv_f16<64, 3>(a, tall, bn, groups, grid, smem, s);
-  else if (bk == 64) launched = tiled_conv_f16<64, 2>(a, tall, bn, groups, grid, smem, s);
-  else if (st == 3) launched = tiled_conv_f16<32, 3>(a, tall, bn, groups, grid, smem, s);
-  else launched = tiled_conv_f16<32, 2>(a, tall, bn, groups, grid, smem, s);
+  const bool p = ctx.programmatic();
+  if (bk == 64 && st == 3) launched = tiled_conv_f16<64, 3>(p, a, tall, bn, groups, grid, smem, s);
+  else if (bk == 64) launched = tiled_conv_f16<64, 2>(p, a, tall, bn, groups, grid, smem, s);
+  else if (st == 3) launched = tiled_conv_f16<32, 3>(p, a, tall, bn, groups, grid, smem, s);
+  else launched = tiled_conv_f16<32, 2>(p, a, tall, bn, groups, grid, smem, s);
   if (launched == 2) ++ctx.ws.tiled_two_group_launches;
 }
 

@@ -169,6 +169,7 @@ int main(int argc, char** argv) {
       bool split_head = true;  // CudaNetworkOptions::split_head
       bool overlap = false;    // CudaNetworkOptions::overlap_upsamples
       ConvAlgo algo = ConvAlgo::automatic;  // CudaNetworkOptions::conv_algo
+      bool pdl = false;                     // CudaNetworkOptions::programmatic_launch
     };
     const auto sparse = BackboneMode::sparse, dense = BackboneMode::dense;
     const auto in_graph = PillarizerMode::in_graph, thrust = PillarizerMode::thrust;
@@ -177,6 +178,8 @@ int main(int argc, char** argv) {
                           {"sparse graph, overlapped upsamples", Precision::fp16, sparse, true, in_graph, true, true, true},
                           {"sparse graph, tiled convs", Precision::fp16, sparse, true, in_graph, true, true, false,
                            ConvAlgo::tiled},
+                          {"sparse graph, PDL", Precision::fp16, sparse, true, in_graph, true, true, false,
+                           ConvAlgo::automatic, true},
                           {"sparse graph, bound capacities", Precision::fp16, sparse, true, in_graph, false},
                           {"sparse graph, thrust pillarizer", Precision::fp16, sparse, true, thrust, true},
                           {"sparse eager", Precision::fp16, sparse, false, in_graph, true},
@@ -184,6 +187,8 @@ int main(int argc, char** argv) {
                           {"sparse graph", Precision::fp32, sparse, true, in_graph, true},
                           {"sparse graph, whole head", Precision::fp32, sparse, true, in_graph, true, false},
                           {"sparse graph, overlapped upsamples", Precision::fp32, sparse, true, in_graph, true, true, true},
+                          {"sparse graph, PDL", Precision::fp32, sparse, true, in_graph, true, true, false,
+                           ConvAlgo::automatic, true},
                           {"sparse graph, bound capacities", Precision::fp32, sparse, true, in_graph, false},
                           {"sparse eager", Precision::fp32, sparse, false, in_graph, true},
                           {"dense graph", Precision::fp32, dense, true, in_graph, true}};
@@ -205,6 +210,7 @@ int main(int argc, char** argv) {
       o.split_head = m.split_head;
       o.overlap_upsamples = m.overlap;
       o.conv_algo = m.algo;
+      o.programmatic_launch = m.pdl;
       CudaNetwork gpu(cpu.layers(), cpu.config().pillars, o);
       device = gpu.device_name();
       HeadOutput head;
@@ -270,6 +276,7 @@ int main(int argc, char** argv) {
       r["speculative_capacities"] = m.speculative;
       r["split_head"] = m.split_head;
       r["overlap_upsamples"] = m.overlap;
+      r["programmatic_launch"] = m.pdl;
       r["site_capacities"] = gpu.site_capacities();
       r["pillarizer"] = m.pillarizer == PillarizerMode::in_graph ? "in_graph" : "thrust";
       const auto put = [&](const char* k, const Stats& s) {
@@ -300,7 +307,8 @@ int main(int argc, char** argv) {
     std::printf("pillars per frame:");
     for (int64_t p : scene_pillars) std::printf(" %lld", (long long)p);
     std::printf("\n");
-    std::printf("median ms per frame (network: median (min)); GPU stages by CUDA events, post and frame by wall "
+    std::printf("median ms per frame (network: median (min)); upload .. network by CUDA events, download, post and "
+                "frame by wall "
                 "clock; frame = detect() + post-processing; pillars .. dets: medians over the timed frames; "
                 "allocs, captures, regrows: during the timed frames (in all); graph nodes: of the graph captured last\n");
     std::printf("| mode | prec | upload | pillarize | network | download | post (CPU) | frame (p90) | pillars | "

@@ -13,6 +13,7 @@
 #include <cub/cub.cuh>
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <cstring>
 #include <limits>
@@ -45,10 +46,26 @@ struct CandidateRecord {
   float dir[2];
 };
 
-// The first kEarlyCandidates records go to pinned memory at the end of every forward() (one copy
-// node of the graph, 3.5 KiB): a frame with at most that many candidates (a trained model's
+// The first kEarlyCandidates records go to pinned memory after every forward() (publish_kernel
+// below, 3.5 KiB): a frame with at most that many candidates (a trained model's
 // usual case) needs no copy and no synchronisation after the network's; more are copied then.
 constexpr int64_t kEarlyCandidates = 64;
+
+// The frame's results for the host, stored by one block straight into pinned host memory
+// (device-accessible, cudaHostGetDevicePointer): the first kEarlyCandidates records, the frame's
+// counts and, with the in-graph pillarizer, its stats. One kernel node of the graph where three
+// device-to-host copy nodes were, and a PDL link in the chain (launch.cuh).
+struct PublishArgs {
+  static constexpr int kRegions = 3;
+  const int32_t* src[kRegions];
+  int32_t* dst[kRegions];  // device pointers of pinned host memory
+  int words[kRegions];     // 0: nothing
+};
+__global__ void publish_kernel(PublishArgs a) {
+  scu::detail::enter_dependent_grid();
+  for (int r = 0; r < PublishArgs::kRegions; ++r)
+    for (int i = int(threadIdx.x); i < a.words[r]; i += int(blockDim.x)) a.dst[r][i] = a.src[r][i];
+}
 
 // ---- PFN --------------------------------------------------------------------------------------
 // One thread per (pillar, channel), a block = `pillars_per_block` pillars x C channels:
@@ -83,6 +100,7 @@ __global__ void pfn_kernel(const int32_t* __restrict__ pillar_coords, const int3
                            const float* __restrict__ w, const float* __restrict__ b, int channels, int nf_arg,
                            int pillars_per_block, int stage_rows, T* __restrict__ out,
                            int32_t* __restrict__ out_coords, int dense_width) {
+  scu::detail::enter_dependent_grid();
   constexpr int kW = NF > 0 ? NF : kPfnMaxFeatures;
   const int nf = NF > 0 ? NF : nf_arg;
   extern __shared__ float s_f[];  // stage_rows x nf features
@@ -209,6 +227,7 @@ __global__ void candidate_box_dir_kernel(const T* __restrict__ x, int k, const T
                                          const float* __restrict__ bias, int anchors,
                                          const int32_t* __restrict__ total, int64_t capacity,
                                          CandidateRecord* __restrict__ recs) {
+  scu::detail::enter_dependent_grid();
   const int lane = threadIdx.x & 31;
   const int64_t warp = (int64_t(blockIdx.x) * blockDim.x + threadIdx.x) >> 5;
   const int64_t warps = (int64_t(gridDim.x) * blockDim.x) >> 5;
@@ -286,6 +305,7 @@ int64_t speculative_capacity(int64_t n) { return (n + (n + 3) / 4 + 64 + 255) / 
 __global__ void points_cells_kernel(const float4* __restrict__ points, const int32_t* __restrict__ n_dev,
                                     int64_t capacity, gpu::kernels::Geometry g, int32_t* __restrict__ cell_of,
                                     int32_t* __restrict__ first, int32_t* __restrict__ stats) {
+  scu::detail::enter_dependent_grid();
   const int64_t i = int64_t(blockIdx.x) * blockDim.x + threadIdx.x;
   int c = -1;
   if (i < *n_dev) c = gpu::kernels::point_cell(points[i], g);
@@ -364,6 +384,7 @@ struct OffsetsOp {
 __global__ void point_keys_kernel(const int32_t* __restrict__ cell_of, const int32_t* __restrict__ pillar_of_cell,
                                   int64_t capacity, int max_pillars, uint32_t* __restrict__ keys,
                                   int32_t* __restrict__ stats) {
+  scu::detail::enter_dependent_grid();
   const int64_t i = int64_t(blockIdx.x) * blockDim.x + threadIdx.x;
   const int c = i < capacity ? cell_of[i] : -1;
   const int p = c >= 0 ? pillar_of_cell[c] : -1;
@@ -440,12 +461,14 @@ class NetworkGpu final : public NetworkGpuBase {
     try {
       ctx_ = std::make_unique<scu::Context>(stream_);
       ctx_->algo = to_algo(opt_.conv_algo);
+      ctx_->programmatic_launch = opt_.programmatic_launch;
       for (auto& ev : ev_) SCATTERCONV_CUDA_CHECK(cudaEventCreate(&ev));
       SCATTERCONV_CUDA_CHECK(cudaEventCreate(&ev_mid_));
       if (overlap()) {  // the upsamples' stream, its own cuBLAS handle and workspace
         SCATTERCONV_CUDA_CHECK(cudaStreamCreateWithFlags(&side_stream_, cudaStreamNonBlocking));
         side_ctx_ = std::make_unique<scu::Context>(side_stream_);
         side_ctx_->algo = ctx_->algo;
+        side_ctx_->programmatic_launch = opt_.programmatic_launch;
         for (auto& ev : ev_fork_) SCATTERCONV_CUDA_CHECK(cudaEventCreateWithFlags(&ev, cudaEventDisableTiming));
         SCATTERCONV_CUDA_CHECK(cudaEventCreateWithFlags(&ev_join_, cudaEventDisableTiming));
         block_out_.resize(L_.blocks.size());
@@ -496,11 +519,10 @@ class NetworkGpu final : public NetworkGpuBase {
       record(3);
       SCATTERCONV_CUDA_CHECK(cudaStreamSynchronize(s));
     }
+    const auto d0 = std::chrono::steady_clock::now();
     if (full) download_full(*full);
     if (cands) download_candidates(*cands);
-    record(4);
-    SCATTERCONV_CUDA_CHECK(cudaStreamSynchronize(s));
-    if (times) fill_times(*times);
+    if (times) fill_times(*times, d0);
   }
 
   void detect(const DetectorPoint* points, int64_t n, double score_threshold, HeadOutput& out, PillarStats& stats,
@@ -514,12 +536,19 @@ class NetworkGpu final : public NetworkGpuBase {
     if (in_graph) reserve_points(n);  // grows (and drops the points graph) only past the capacity
     host_points_.reserve(size_t(std::max<int64_t>(n, 1)));
     dev_points_.reserve(size_t(std::max<int64_t>(n, 1)));
+    // Converted into pinned memory and copied in chunks: each chunk's copy overlaps the
+    // conversion of the next (upload_ms starts with the first copy).
     float4* hp = host_points_.data();
-    for (int64_t i = 0; i < n; ++i) hp[i] = make_float4(points[i].x, points[i].y, points[i].z, points[i].intensity);
-    record(0);
-    if (n > 0)
-      SCATTERCONV_CUDA_CHECK(
-          cudaMemcpyAsync(dev_points_.data(), hp, sizeof(float4) * size_t(n), cudaMemcpyHostToDevice, s));
+    constexpr int64_t kUploadChunk = 8192;
+    for (int64_t c0 = 0; c0 < n; c0 += kUploadChunk) {
+      const int64_t c1 = std::min(n, c0 + kUploadChunk);
+      for (int64_t i = c0; i < c1; ++i)
+        hp[i] = make_float4(points[i].x, points[i].y, points[i].z, points[i].intensity);
+      if (c0 == 0) record(0);
+      SCATTERCONV_CUDA_CHECK(cudaMemcpyAsync(dev_points_.data() + c0, hp + c0, sizeof(float4) * size_t(c1 - c0),
+                                             cudaMemcpyHostToDevice, s));
+    }
+    if (n == 0) record(0);
     if (in_graph) {
       *n_host_.data() = int32_t(n);
       SCATTERCONV_CUDA_CHECK(cudaMemcpyAsync(n_dev_.data(), n_host_.data(), sizeof(int32_t), cudaMemcpyHostToDevice, s));
@@ -573,10 +602,9 @@ class NetworkGpu final : public NetworkGpuBase {
     }
     stats = last_stats_;
     have_pillars_ = true;
+    const auto d0 = std::chrono::steady_clock::now();
     download_candidates(out);
-    record(4);
-    SCATTERCONV_CUDA_CHECK(cudaStreamSynchronize(s));
-    if (times) fill_times(*times);
+    if (times) fill_times(*times, d0);
   }
 
   std::vector<int64_t> site_capacities() const override { return dense() ? std::vector<int64_t>{} : site_cap_; }
@@ -753,6 +781,8 @@ class NetworkGpu final : public NetworkGpuBase {
     min_logit_host_.reserve(1);
     counts_host_.reserve(size_t(kNeeded + n_sites_));
     early_records_.reserve(size_t(kEarlyCandidates));
+    counts_host_dev_ = device_view(counts_host_.data());
+    early_records_dev_ = device_view(early_records_.data());
     pillar_count_host_.reserve(1);
     frame_counts_.reserve(size_t(kNeeded + n_sites_));
     SCATTERCONV_CUDA_CHECK(cudaMemsetAsync(frame_counts_.data(), 0, sizeof(int32_t) * size_t(kNeeded + n_sites_), stream_));
@@ -796,6 +826,7 @@ class NetworkGpu final : public NetworkGpuBase {
     SCATTERCONV_CUDA_CHECK(cudaMemcpyAsync(pillar_count_dev(), pillar_count_host_.data(), sizeof(int32_t),
                                            cudaMemcpyHostToDevice, stream_));
     *min_logit_host_.data() = std::numeric_limits<double>::infinity();
+    min_logit_on_device_ = false;  // the next frame's bound is copied whatever it is
     SCATTERCONV_CUDA_CHECK(cudaMemcpyAsync(min_logit_dev_.data(), min_logit_host_.data(), sizeof(double),
                                            cudaMemcpyHostToDevice, stream_));
     set_site_count(scu::SiteCount::device);
@@ -893,13 +924,17 @@ class NetworkGpu final : public NetworkGpuBase {
   int32_t* pillar_count_dev() { return dense() ? dense_pillars_.data() : input_.count.data(); }
 
   void record(int i) { SCATTERCONV_CUDA_CHECK(cudaEventRecord(ev_[i], stream_)); }
-  void fill_times(CudaFrameTimes& t) {
-    float ms[4];
-    for (int i = 0; i < 4; ++i) SCATTERCONV_CUDA_CHECK(cudaEventElapsedTime(&ms[i], ev_[i], ev_[i + 1]));
+  // After the stream's synchronisation behind ev_[3]; download_start: when the download began
+  // (host clock: it is host work, and a copy and synchronisation only for more than
+  // kEarlyCandidates candidates, so no event closes it: one record and synchronisation less).
+  void fill_times(CudaFrameTimes& t, std::chrono::steady_clock::time_point download_start) {
+    float ms[3];
+    for (int i = 0; i < 3; ++i) SCATTERCONV_CUDA_CHECK(cudaEventElapsedTime(&ms[i], ev_[i], ev_[i + 1]));
     t.upload_ms = ms[0];
     t.pillarize_ms = ms[1];
     t.network_ms = ms[2];
-    t.download_ms = ms[3];
+    t.download_ms =
+        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - download_start).count();
     // A frame run again after a site capacity overflowed has all its GPU time from ev_[2] on
     // (both runs, and the recapture between them) in network_ms: mid_recorded_ is false then.
     if (mid_recorded_) {  // the in-graph pillarizer ran between ev_[2] and ev_mid_
@@ -915,8 +950,14 @@ class NetworkGpu final : public NetworkGpuBase {
     }
   }
 
+  // The candidates' bound to the device, only when it changed (a copy per frame is a node of
+  // the stream before the graph; the same threshold frame after frame needs none).
   void set_min_logit(double score_threshold) {
-    *min_logit_host_.data() = min_logit_for(score_threshold);
+    const double bound = min_logit_for(score_threshold);
+    if (min_logit_on_device_ && bound == min_logit_sent_) return;
+    min_logit_sent_ = bound;
+    min_logit_on_device_ = true;
+    *min_logit_host_.data() = bound;
     SCATTERCONV_CUDA_CHECK(cudaMemcpyAsync(min_logit_dev_.data(), min_logit_host_.data(), sizeof(double),
                                            cudaMemcpyHostToDevice, stream_));
   }
@@ -938,13 +979,20 @@ class NetworkGpu final : public NetworkGpuBase {
   // Graph: captured into exec at the first call with device-side counts, then replayed.
   void execute(cudaGraphExec_t& exec, bool with_pillarizer, int64_t host_pillars) {
     cudaStream_t s = stream_;
-    mid_recorded_ = with_pillarizer;
+    mid_recorded_ = with_pillarizer && !opt_.graph;
+    // The overflow flag cleared first, beside the pillarizer's memsets, and the results for the
+    // host stored last by one kernel (publish): so that from the pillarizer's first kernel to
+    // the end the graph is a chain of kernels (with PDL, launch.cuh, each launched while the one
+    // before runs). The pillarizer / network split is timed in eager mode only: in a graph
+    // the event node would break that chain, and its times were refused anyway (fill_times).
     const auto body = [&] {
+      SCATTERCONV_CUDA_CHECK(cudaMemsetAsync(frame_counts_.data() + kOverflow, 0, sizeof(int32_t), s));
       if (with_pillarizer) {
         pillarize();
-        SCATTERCONV_CUDA_CHECK(cudaEventRecord(ev_mid_, s));  // in a capture: an event record node
+        if (!opt_.graph) SCATTERCONV_CUDA_CHECK(cudaEventRecord(ev_mid_, s));
       }
       forward();
+      publish(with_pillarizer);
     };
     if (!opt_.graph) {
       set_site_count(scu::SiteCount::host);
@@ -1001,6 +1049,7 @@ class NetworkGpu final : public NetworkGpuBase {
     n_host_.reserve(1);
     n_dev_.reserve(1);
     pstats_host_.reserve(kStatCount);
+    pstats_host_dev_ = device_view(pstats_host_.data());
     // The scans' states: a tile count each, fixed here (the admission's grows with the points).
     admit_scan_.reserve(cap);
     number_scan_.reserve(int64_t(cells));
@@ -1030,37 +1079,38 @@ class NetworkGpu final : public NetworkGpuBase {
     int32_t* const pcount = pcounts_.data();
     int32_t* const stats = pcount + max_pillars;
     size_t tmp = pz_tmp_.capacity();
+    const bool pdl = ctx_->programmatic();
     SCATTERCONV_CUDA_CHECK(cudaMemsetAsync(first_.data(), 0x7f, sizeof(int32_t) * size_t(cells), s));  // kNoPoint
     SCATTERCONV_CUDA_CHECK(cudaMemsetAsync(pcount, 0, sizeof(int32_t) * size_t(max_pillars + kStatCount), s));
-    points_cells_kernel<<<blocks_for(cap), kThreads, 0, s>>>(dev_points_.data(), n_dev_.data(), cap, geometry_,
-                                                             cell_of_.data(), first_.data(), stats);
-    SCATTERCONV_CUDA_CHECK_LAUNCH("points_cells_kernel");
+    scu::detail::launch_kernel(pdl, points_cells_kernel, blocks_for(cap), kThreads, 0, s, "points_cells_kernel",
+                               dev_points_.data(), n_dev_.data(), cap, geometry_, cell_of_.data(), first_.data(),
+                               stats);
     scu::detail::scan_apply(admit_scan_, cap,
-                            AdmitOp{cell_of_.data(), first_.data(), max_pillars, admitted_.data(), stats}, s);
+                            AdmitOp{cell_of_.data(), first_.data(), max_pillars, admitted_.data(), stats}, s, pdl);
     scu::detail::scan_apply(number_scan_, cells,
                             NumberOp{first_.data(), admitted_.data(), geometry_.nx, pillar_of_cell_.data(),
                                      pil_coords_.data(), pillar_count_dev(), stats},
-                            s);
-    point_keys_kernel<<<blocks_for(cap), kThreads, 0, s>>>(cell_of_.data(), pillar_of_cell_.data(), cap, max_pillars,
-                                                           keys_.data(), stats);
-    SCATTERCONV_CUDA_CHECK_LAUNCH("point_keys_kernel");
+                            s, pdl);
+    scu::detail::launch_kernel(pdl, point_keys_kernel, blocks_for(cap), kThreads, 0, s, "point_keys_kernel",
+                               cell_of_.data(), pillar_of_cell_.data(), cap, max_pillars, keys_.data(), stats);
     SCATTERCONV_CUDA_CHECK(cub::DeviceRadixSort::SortPairs(pz_tmp_.data(), tmp, keys_.data(), sorted_keys_.data(),
                                                           iota_.data(), sorted_index_.data(), int(cap), 0, key_bits(),
                                                           s));
     // PillarizerCuda's kernels from here: ranks (keep the first max_points_per_pillar of each
     // pillar in arrival order), offsets, features.
-    gpu::kernels::ranks_kernel<<<blocks_for(cap), kThreads, 0, s>>>(
-        reinterpret_cast<const int*>(sorted_keys_.data()), int(cap), PillarOfKey{max_pillars},
-        pcfg_.max_points_per_pillar, rank_.data(), pcount, run_start_.data());
-    SCATTERCONV_CUDA_CHECK_LAUNCH("ranks_kernel");
-    scu::detail::scan_apply(offsets_scan_, max_pillars, OffsetsOp{pcount, max_pillars, pil_offsets_.data(), stats}, s);
-    gpu::kernels::features<<<gpu::kernels::features_blocks(max_pillars), 256, 0, s>>>(
-        dev_points_.data(), sorted_index_.data(), run_start_.data(), pcount, pil_offsets_.data(), pil_coords_.data(),
-        max_pillars, geometry_, pcfg_.use_intensity ? pcfg_.intensity_scale : 0.0, pt_features_.data());
-    SCATTERCONV_CUDA_CHECK_LAUNCH("features");
-    SCATTERCONV_CUDA_CHECK(
-        cudaMemcpyAsync(pstats_host_.data(), stats, sizeof(int32_t) * kStatCount, cudaMemcpyDeviceToHost, s));
+    scu::detail::launch_kernel(pdl, gpu::kernels::ranks_kernel<PillarOfKey>, blocks_for(cap), kThreads, 0, s,
+                               "ranks_kernel", reinterpret_cast<const int*>(sorted_keys_.data()), int(cap),
+                               PillarOfKey{max_pillars}, pcfg_.max_points_per_pillar, rank_.data(), pcount,
+                               run_start_.data());
+    scu::detail::scan_apply(offsets_scan_, max_pillars, OffsetsOp{pcount, max_pillars, pil_offsets_.data(), stats}, s,
+                            pdl);
+    scu::detail::launch_kernel(pdl, gpu::kernels::features, gpu::kernels::features_blocks(max_pillars), 256, 0, s,
+                               "features", dev_points_.data(), sorted_index_.data(), run_start_.data(), pcount,
+                               pil_offsets_.data(), pil_coords_.data(), max_pillars, geometry_,
+                               pcfg_.use_intensity ? pcfg_.intensity_scale : 0.0, pt_features_.data());
   }
+
+
 
   // The PFN kernel over the staged pillars (count: their number, on the device) into out (and
   // out_coords: sparse) or, dense_width > 0, the dense map.
@@ -1073,10 +1123,10 @@ class NetworkGpu final : public NetworkGpuBase {
     const PfnLaunch l = PfnLaunch::make(C, nf, pcfg_.max_points_per_pillar);
     const int64_t cap = pcfg_.max_pillars;
     const auto kernel = nf == kPointFeatures ? pfn_kernel<T, kPointFeatures> : pfn_kernel<T, 0>;
-    kernel<<<l.blocks(cap), l.threads(C), l.smem, stream_>>>(
-        pil_coords_.data(), pil_offsets_.data(), pt_features_.data(), count, cap, pfn_w_.data(), pfn_b_.data(), C,
-        nf, l.pillars_per_block, l.stage_rows, out, out_coords, dense_width);
-    SCATTERCONV_CUDA_CHECK_LAUNCH("pfn_kernel");
+    scu::detail::launch_kernel(ctx_->programmatic(), kernel, l.blocks(cap), l.threads(C), l.smem, stream_,
+                               "pfn_kernel", pil_coords_.data(), pil_offsets_.data(), pt_features_.data(), count,
+                               cap, pfn_w_.data(), pfn_b_.data(), C, nf, l.pillars_per_block, l.stage_rows, out,
+                               out_coords, dense_width);
   }
 
   // Everything from the staged pillars to the candidates: what the graph holds.
@@ -1087,7 +1137,6 @@ class NetworkGpu final : public NetworkGpuBase {
     int64_t head_rows = 0;
     const int32_t* head_count = nullptr;
     const int32_t* head_coords = nullptr;
-    SCATTERCONV_CUDA_CHECK(cudaMemsetAsync(frame_counts_.data() + kOverflow, 0, sizeof(int32_t), s));
     if (dense()) {
       SCATTERCONV_CUDA_CHECK(cudaMemsetAsync(dense_in_.data.data(), 0, sizeof(T) * size_t(dense_in_.size()), s));
       pfn(dense_pillars_.data(), dense_in_.data.data(), nullptr, L_.input_width);
@@ -1217,25 +1266,45 @@ class NetworkGpu final : public NetworkGpuBase {
                                         head_coords, L_.head_width, full_head_, cand_records_.data(),
                                         frame_counts_.data() + kCandidates, frame_counts_.data() + kHeadSites,
                                         head_rows > 0},
-                            s);
+                            s, ctx.programmatic());
     if (elems > 0 && !full_head_) {
       // A warp per candidate over a small fixed grid: the count is on the device, and with a
       // trained model it is a handful (a random one makes it large: the grid strides).
       const unsigned grid = unsigned(std::min<int64_t>(64, (elems + kThreads / 32 - 1) / (kThreads / 32)));
-      candidate_box_dir_kernel<T><<<grid, kThreads, 0, s>>>(head_in, k, box_dir_w_.data(), head_b_.data(), a,
-                                                            frame_counts_.data() + kCandidates, elems,
-                                                            cand_records_.data());
-      SCATTERCONV_CUDA_CHECK_LAUNCH("candidate_box_dir_kernel");
+      scu::detail::launch_kernel(ctx.programmatic(), candidate_box_dir_kernel<T>, grid, kThreads, 0, s,
+                                 "candidate_box_dir_kernel", head_in, k, box_dir_w_.data(), head_b_.data(), a,
+                                 frame_counts_.data() + kCandidates, elems, cand_records_.data());
     }
-    // Records past the count are stale or unwritten, copied and never read (download_candidates).
-    SCATTERCONV_CUDA_CHECK(cudaMemcpyAsync(early_records_.data(), cand_records_.data(),
-                                           sizeof(CandidateRecord) * size_t(kEarlyCandidates), cudaMemcpyDeviceToHost,
-                                           s));
-    // The frame's counts (the head's and the candidates' written by the scan's finish) to the
-    // host in one copy.
-    SCATTERCONV_CUDA_CHECK(cudaMemcpyAsync(counts_host_.data(), frame_counts_.data(),
-                                           sizeof(int32_t) * size_t(kNeeded + n_sites_), cudaMemcpyDeviceToHost, s));
     head_coords_ptr_ = head_coords;
+  }
+
+  // After forward(): to pinned memory, by publish_kernel, the first records (those past the
+  // count are stale or unwritten, copied and never read: download_candidates), the frame's
+  // counts (the head's and the candidates' written by the scan's finish, the sites needed),
+  // and with_stats the in-graph pillarizer's stats.
+  // The device's address of pinned host memory (publish_kernel stores there), taken once where
+  // the buffer is reserved, not per frame.
+  static int32_t* device_view(void* host) {
+    void* d = nullptr;
+    SCATTERCONV_CUDA_CHECK(cudaHostGetDevicePointer(&d, host, 0));
+    return static_cast<int32_t*>(d);
+  }
+
+  void publish(bool with_stats) {
+    static_assert(sizeof(CandidateRecord) % sizeof(int32_t) == 0, "records are copied as int32 words");
+    PublishArgs a{};
+    a.src[0] = reinterpret_cast<const int32_t*>(cand_records_.data());
+    a.dst[0] = early_records_dev_;
+    a.words[0] = int(kEarlyCandidates * sizeof(CandidateRecord) / sizeof(int32_t));
+    a.src[1] = frame_counts_.data();
+    a.dst[1] = counts_host_dev_;
+    a.words[1] = int(kNeeded + n_sites_);
+    if (with_stats) {
+      a.src[2] = pcounts_.data() + pcfg_.max_pillars;
+      a.dst[2] = pstats_host_dev_;
+      a.words[2] = kStatCount;
+    }
+    scu::detail::launch_kernel(ctx_->programmatic(), publish_kernel, 1, 256, 0, stream_, "publish_kernel", a);
   }
 
   void download_full(HeadOutput& out) {
@@ -1315,7 +1384,7 @@ class NetworkGpu final : public NetworkGpuBase {
   CudaNetworkOptions opt_;
   cudaStream_t stream_ = nullptr;
   std::unique_ptr<scu::Context> ctx_;
-  cudaEvent_t ev_[5] = {};
+  cudaEvent_t ev_[4] = {};  // before upload, pillarizer, network; after the network
   cudaEvent_t ev_mid_ = nullptr;  // between the in-graph pillarizer and the network (a graph node)
   // overlap_upsamples: the upsamples' stream and Context, a fork event per block, the join
   cudaStream_t side_stream_ = nullptr;
@@ -1354,6 +1423,8 @@ class NetworkGpu final : public NetworkGpuBase {
   scu::DeviceBuffer<float4> dev_points_;
   scu::PinnedBuffer<int32_t> pillar_count_host_, counts_host_;
   scu::PinnedBuffer<double> min_logit_host_;
+  double min_logit_sent_ = 0;         // the bound last copied to min_logit_dev_
+  bool min_logit_on_device_ = false;  // min_logit_dev_ holds min_logit_sent_
   scu::DeviceBuffer<double> min_logit_dev_;
   // sparse maps (block_out_: each block's output, with overlap_upsamples)
   Tensor input_, a_, b_, cat_;
@@ -1380,6 +1451,9 @@ class NetworkGpu final : public NetworkGpuBase {
   int64_t history_frames_ = 0;
   scu::DeviceBuffer<CandidateRecord> cand_records_;
   scu::PinnedBuffer<CandidateRecord> host_records_;  // a frame's records past kEarlyCandidates
+  int32_t* counts_host_dev_ = nullptr;    // counts_host_, early_records_ and pstats_host_ as the
+  int32_t* early_records_dev_ = nullptr;  // device addresses them (device_view)
+  int32_t* pstats_host_dev_ = nullptr;
   scu::PinnedBuffer<CandidateRecord> early_records_;  // the first kEarlyCandidates (a fixed address)
   const int32_t* head_coords_ptr_ = nullptr;
   std::vector<float> host_head_;

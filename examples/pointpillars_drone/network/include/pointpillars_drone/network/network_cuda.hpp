@@ -82,15 +82,23 @@ struct CudaNetworkOptions {
   // The library's path for every conv of the sparse backbone and head (cuda::Context::algo):
   // automatic picks per layer (docs/cuda.md); the others force one, to measure a choice.
   ConvAlgo conv_algo = ConvAlgo::automatic;
+  // The library's and the detector's own kernels launched with programmatic dependent launch
+  // (cuda::Context::programmatic_launch, scatterconv/cuda/launch.cuh): each launched while
+  // the kernel before it runs. Takes effect on sm_90+ with CUDA 12.3+; the same kernels in the
+  // same order either way, so the same outputs. Off by default: measured on an H100
+  // (docs/network.md, run 6) the fp16 frame took 0.546 ms with it against 0.518 ms without
+  // (fp32: 1.091 against 1.108 ms, 1.5% faster with it).
+  bool programmatic_launch = false;
   int device = 0;  // CUDA device ordinal
 };
 
 // Device time of the last frame's stages, in milliseconds (CUDA events).
 struct CudaFrameTimes {
   double upload_ms = 0;     // points or pillars host -> device (and the staging copies)
-  double pillarize_ms = 0;  // the GPU pillarizer (detect() only; in the graph: its part of it)
+  double pillarize_ms = 0;  // the GPU pillarizer (detect() only; eager mode: in a graph, the
+                            // in-graph pillarizer's time is part of network_ms)
   double network_ms = 0;    // PFN, backbone, upsamples, concat, head, candidate selection
-  double download_ms = 0;   // head outputs or candidates device -> host
+  double download_ms = 0;   // head outputs or candidates device -> host and unpacked (host clock)
 };
 
 class CudaNetwork {

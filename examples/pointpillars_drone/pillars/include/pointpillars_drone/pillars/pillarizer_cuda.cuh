@@ -34,6 +34,7 @@
 
 #include "pointpillars_drone/pillars/pillarizer.hpp"
 #include "scatterconv/cuda/error.cuh"
+#include "scatterconv/cuda/launch.cuh"
 
 // (Not "cuda": a namespace of that name next to libcu++'s ::cuda breaks nvcc's generated stubs.)
 namespace scatterconv::drone::gpu {
@@ -90,6 +91,7 @@ struct PillarOfCell {
 template <class PillarOf>
 __global__ void ranks_kernel(const int* sorted_key, int m, PillarOf pillar_of, int max_points, int* rank,
                              int* count, int* run_start) {
+  scatterconv::cuda::detail::enter_dependent_grid();  // the detector's graph launches it with PDL
   const int k = blockIdx.x * blockDim.x + threadIdx.x;
   if (k >= m) return;
   const int c = sorted_key[k];
@@ -119,6 +121,7 @@ constexpr int kFeatureWarpThreads = 32;
 __global__ void features(const float4* points, const int* sorted_index, const int* run_start,
                          const int* count, const int* offsets, const int* coords, int pillars, Geometry g,
                          double intensity_scale, float* out) {
+  scatterconv::cuda::detail::enter_dependent_grid();  // the detector's graph launches it with PDL
   const int lane = threadIdx.x % kFeatureWarpThreads;
   const int64_t p = (int64_t(blockIdx.x) * blockDim.x + threadIdx.x) / kFeatureWarpThreads;
   if (p >= pillars) return;  // the whole warp
