@@ -10,7 +10,7 @@
 # --twinset takes a directory or a gzipped tar of one (DIR.tgz / DIR.tar.gz holding one folder
 # with backgrounds.safetensors and instances.safetensors): a twinset compresses ~4x (sky and
 # water are runs of zero ranges), so 2,000 backgrounds (146 MB) travel in a 36 MB archive;
-# it is unpacked beside the run directory (build-train/twinset by default).
+# it is unpacked into the run directory's twinset/ (build-train/run/twinset by default).
 # --mine-hard-negatives T (needs --init-weights): before training, ppdrone.hard_negatives
 # scores every training background of the twinset with the init weights on the GPU at score
 # threshold T (no drone inserted: every detection is a false positive) and the run gets
@@ -109,7 +109,7 @@ while [ $# -gt 0 ]; do
     --snapshots) snapshots=${2:?--snapshots needs a count}; shift 2 ;;
     --mine-hard-negatives) mine=${2:?--mine-hard-negatives needs a score threshold}; shift 2 ;;
     --) shift; extra=("$@"); break ;;
-    -h|--help) sed -n '2,75p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,73p' "$0"; exit 0 ;;
     *) echo "train_gpu.sh: unknown option '$1' (see --help)" >&2; exit 2 ;;
   esac
 done
@@ -198,7 +198,7 @@ case "$ts_abs" in
       say "train_gpu.sh: $ts_abs not found (did the archive travel? name it in the call's carry)"
       exit 2
     fi
-    unpack=$(dirname "$run_dir")/twinset  # beside the run directory: build-train/twinset by default
+    unpack=$run_dir/twinset  # inside the run directory: no folder of the user's is touched
     rm -rf "$unpack" && mkdir -p "$unpack"
     if ! tar xzf "$ts_abs" -C "$unpack"; then
       say "train_gpu.sh: $ts_abs: not a gzipped tar (tar xzf failed)"

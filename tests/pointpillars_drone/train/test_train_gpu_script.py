@@ -50,7 +50,7 @@ def test_archive_and_mining_feed_the_run(packed, tmp_path):
                     "--mine-hard-negatives", "0.01", "--", "--tiny", "--epochs", "1",
                     "--hard-negative-share", "0.5"], out)
     assert r.returncode == 0, r.stdout[-3000:]
-    unpacked = tmp_path / "work" / "twinset" / "fake_ts"  # beside the run directory
+    unpacked = run_dir / "twinset" / "fake_ts"  # inside the run directory
     assert f"twinset archive {tgz} unpacked into {unpacked}" in r.stdout
     assert (unpacked / "backgrounds.safetensors").is_file()
     hn = json.load(open(run_dir / "hard_negatives.json"))
