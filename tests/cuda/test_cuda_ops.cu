@@ -626,6 +626,19 @@ TEST_CASE("CUDA failures raise cuda::Error naming the call, file and line", "[cu
   }
 }
 
+// The layer shapes of the chains below: a 3x3 stride-2 sparse conv down, 3x3 submanifold convs,
+// a 2x2 stride-2 transposed conv back up.
+struct ChainShapes {
+  Conv2dParams down, sub, up;
+  ChainShapes() {
+    down.stride = {2, 2};
+    down.padding = {1, 1};
+    sub.padding = {1, 1};
+    up.kernel = {2, 2};
+    up.stride = {2, 2};
+  }
+};
+
 TEMPLATE_TEST_CASE("steady-state calls allocate nothing; a captured graph replays new frames",
                    "[cuda]", float, __half) {
   scu::Context ctx;
@@ -634,14 +647,8 @@ TEMPLATE_TEST_CASE("steady-state calls allocate nothing; a captured graph replay
   ctx.set_stream(stream);
   ctx.site_count = scu::SiteCount::device;
   const int cin = 16, cmid = 32;
-  Conv2dParams down;
-  down.stride = {2, 2};
-  down.padding = {1, 1};
-  Conv2dParams sub;
-  sub.padding = {1, 1};
-  Conv2dParams up;
-  up.kernel = {2, 2};
-  up.stride = {2, 2};
+  const ChainShapes shapes;
+  const Conv2dParams &down = shapes.down, &sub = shapes.sub, &up = shapes.up;
   auto w1 = random_vector(9 * cin * cmid), w2 = random_vector(9 * cmid * cmid),
        w3 = random_vector(4 * cmid * cin), b = random_vector(cmid);
   if (std::is_same<TestType, __half>::value) {
@@ -723,14 +730,8 @@ TEMPLATE_TEST_CASE("programmatic launches give the outputs of plain launches, ea
                    "[cuda][pdl]", float, __half) {
   const bool half = std::is_same<TestType, __half>::value;
   const int cin = 16, cmid = 64;
-  Conv2dParams down;
-  down.stride = {2, 2};
-  down.padding = {1, 1};
-  Conv2dParams sub;
-  sub.padding = {1, 1};
-  Conv2dParams up;
-  up.kernel = {2, 2};
-  up.stride = {2, 2};
+  const ChainShapes shapes;
+  const Conv2dParams &down = shapes.down, &sub = shapes.sub, &up = shapes.up;
   auto w1 = random_vector(9 * cin * cmid), w2 = random_vector(9 * cmid * cmid),
        w3 = random_vector(9 * cmid * cmid), w4 = random_vector(4 * cmid * cin), b = random_vector(cmid);
   if (half)

@@ -284,31 +284,44 @@ TEST_CASE("scan_apply equals std::exclusive_scan at sizes around the tile", "[sc
   check_epochs(shared, launches);
 }
 
-TEST_CASE("launches back to back on one ScanBuffer: epochs keep them apart", "[scan][epoch]") {
+static bool pdl_here() {
+  int device = 0;
+  SCATTERCONV_CUDA_CHECK(cudaGetDevice(&device));
+  cudaDeviceProp prop;
+  SCATTERCONV_CUDA_CHECK(cudaGetDeviceProperties(&prop, device));
+  return scd::programmatic_launch_supported(prop.major * 10 + prop.minor);
+}
+
+// Three rounds of `per_round` scans queued on one ScanBuffer without a synchronisation between
+// them, each on its own outputs (with PDL when `pdl`); nothing allocated while queueing.
+static void back_to_back_rounds(int per_round, bool pdl, const std::string& label) {
   cudaStream_t stream = nullptr;
   SCATTERCONV_CUDA_CHECK(cudaStreamCreateWithFlags(&stream, cudaStreamNonBlocking));
   scd::ScanBuffer buf(40 * kTile);
   std::uniform_int_distribution<int64_t> any(0, 40 * kTile);
   int64_t launches = 0;
   for (int round = 0; round < 3; ++round) {
-    // Eight scans queued without a synchronisation between them, each on its own outputs.
     std::vector<std::unique_ptr<Run>> runs;
-    for (int i = 0; i < 8; ++i) {
+    for (int i = 0; i < per_round; ++i) {
       const int64_t n = i == 0 ? 0 : i == 1 ? 40 * kTile : i == 2 ? 1 : any(rng());
       runs.push_back(std::make_unique<Run>(n, kKinds[size_t(i) % 3]));
       runs.back()->prepare(stream);
     }
     const int64_t allocations = scu::allocation_count();
     for (auto& r : runs) {
-      scd::scan_apply(buf, r->n, r->op(), stream);
+      scd::scan_apply(buf, r->n, r->op(), stream, pdl);
       ++launches;
     }
     CHECK(scu::allocation_count() == allocations);
     SCATTERCONV_CUDA_CHECK(cudaStreamSynchronize(stream));
-    for (auto& r : runs) r->check("round " + std::to_string(round));
+    for (auto& r : runs) r->check(label + " round " + std::to_string(round));
     check_epochs(buf, launches);
   }
   cudaStreamDestroy(stream);
+}
+
+TEST_CASE("launches back to back on one ScanBuffer: epochs keep them apart", "[scan][epoch]") {
+  back_to_back_rounds(8, false, "plain");
 }
 
 TEST_CASE("a captured graph of scans replays on new inputs", "[scan][graph]") {
@@ -452,40 +465,12 @@ TEST_CASE("more tiles than the GPU holds at once: the tickets order them", "[sca
 
 // PDL (launch.cuh) where the device has it: a block takes its ticket only after the kernel
 // before it completed, so epochs still keep back-to-back launches apart.
-static bool pdl_here() {
-  int device = 0;
-  SCATTERCONV_CUDA_CHECK(cudaGetDevice(&device));
-  cudaDeviceProp prop;
-  SCATTERCONV_CUDA_CHECK(cudaGetDeviceProperties(&prop, device));
-  return scd::programmatic_launch_supported(prop.major * 10 + prop.minor);
-}
-
 TEST_CASE("launches back to back with programmatic dependent launch: epochs still keep them apart",
           "[scan][epoch][pdl]") {
   const bool pdl = pdl_here();
   std::printf("programmatic dependent launch: %s\n",
               pdl ? "supported here: the launches below use it" : "not supported here: plain launches");
-  cudaStream_t stream = nullptr;
-  SCATTERCONV_CUDA_CHECK(cudaStreamCreateWithFlags(&stream, cudaStreamNonBlocking));
-  scd::ScanBuffer buf(40 * kTile);
-  std::uniform_int_distribution<int64_t> any(0, 40 * kTile);
-  int64_t launches = 0;
-  for (int round = 0; round < 3; ++round) {
-    std::vector<std::unique_ptr<Run>> runs;
-    for (int i = 0; i < 12; ++i) {
-      const int64_t n = i == 0 ? 0 : i == 1 ? 40 * kTile : any(rng());
-      runs.push_back(std::make_unique<Run>(n, kKinds[size_t(i) % 3]));
-      runs.back()->prepare(stream);
-    }
-    for (auto& r : runs) {
-      scd::scan_apply(buf, r->n, r->op(), stream, pdl);
-      ++launches;
-    }
-    SCATTERCONV_CUDA_CHECK(cudaStreamSynchronize(stream));
-    for (auto& r : runs) r->check("PDL round " + std::to_string(round));
-    check_epochs(buf, launches);
-  }
-  cudaStreamDestroy(stream);
+  back_to_back_rounds(12, pdl, "PDL");
 }
 
 // One-shot states (launch_scan_apply with a done word, as the site passes use them): launches of
