@@ -826,7 +826,6 @@ class NetworkGpu final : public NetworkGpuBase {
     SCATTERCONV_CUDA_CHECK(cudaMemcpyAsync(pillar_count_dev(), pillar_count_host_.data(), sizeof(int32_t),
                                            cudaMemcpyHostToDevice, stream_));
     *min_logit_host_.data() = std::numeric_limits<double>::infinity();
-    min_logit_on_device_ = false;  // the next frame's bound is copied whatever it is
     SCATTERCONV_CUDA_CHECK(cudaMemcpyAsync(min_logit_dev_.data(), min_logit_host_.data(), sizeof(double),
                                            cudaMemcpyHostToDevice, stream_));
     set_site_count(scu::SiteCount::device);
@@ -951,12 +950,12 @@ class NetworkGpu final : public NetworkGpuBase {
   }
 
   // The candidates' bound to the device, only when it changed (a copy per frame is a node of
-  // the stream before the graph; the same threshold frame after frame needs none).
+  // the stream before the graph; the same threshold frame after frame needs none). The pinned
+  // host word always holds what the device has: every write to it is copied (the sizing pass
+  // sets both to infinity), and the stream is idle between frames, so no copy reads it here.
   void set_min_logit(double score_threshold) {
     const double bound = min_logit_for(score_threshold);
-    if (min_logit_on_device_ && bound == min_logit_sent_) return;
-    min_logit_sent_ = bound;
-    min_logit_on_device_ = true;
+    if (*min_logit_host_.data() == bound) return;
     *min_logit_host_.data() = bound;
     SCATTERCONV_CUDA_CHECK(cudaMemcpyAsync(min_logit_dev_.data(), min_logit_host_.data(), sizeof(double),
                                            cudaMemcpyHostToDevice, stream_));
@@ -1109,8 +1108,6 @@ class NetworkGpu final : public NetworkGpuBase {
                                pil_offsets_.data(), pil_coords_.data(), max_pillars, geometry_,
                                pcfg_.use_intensity ? pcfg_.intensity_scale : 0.0, pt_features_.data());
   }
-
-
 
   // The PFN kernel over the staged pillars (count: their number, on the device) into out (and
   // out_coords: sparse) or, dense_width > 0, the dense map.
@@ -1278,10 +1275,6 @@ class NetworkGpu final : public NetworkGpuBase {
     head_coords_ptr_ = head_coords;
   }
 
-  // After forward(): to pinned memory, by publish_kernel, the first records (those past the
-  // count are stale or unwritten, copied and never read: download_candidates), the frame's
-  // counts (the head's and the candidates' written by the scan's finish, the sites needed),
-  // and with_stats the in-graph pillarizer's stats.
   // The device's address of pinned host memory (publish_kernel stores there), taken once where
   // the buffer is reserved, not per frame.
   static int32_t* device_view(void* host) {
@@ -1290,6 +1283,10 @@ class NetworkGpu final : public NetworkGpuBase {
     return static_cast<int32_t*>(d);
   }
 
+  // After forward(): to pinned memory, by publish_kernel, the first records (those past the
+  // count are stale or unwritten, copied and never read: download_candidates), the frame's
+  // counts (the head's and the candidates' written by the scan's finish, the sites needed),
+  // and with_stats the in-graph pillarizer's stats.
   void publish(bool with_stats) {
     static_assert(sizeof(CandidateRecord) % sizeof(int32_t) == 0, "records are copied as int32 words");
     PublishArgs a{};
@@ -1422,9 +1419,7 @@ class NetworkGpu final : public NetworkGpuBase {
   scu::PinnedBuffer<float4> host_points_;
   scu::DeviceBuffer<float4> dev_points_;
   scu::PinnedBuffer<int32_t> pillar_count_host_, counts_host_;
-  scu::PinnedBuffer<double> min_logit_host_;
-  double min_logit_sent_ = 0;         // the bound last copied to min_logit_dev_
-  bool min_logit_on_device_ = false;  // min_logit_dev_ holds min_logit_sent_
+  scu::PinnedBuffer<double> min_logit_host_;  // = *min_logit_dev_ (set_min_logit)
   scu::DeviceBuffer<double> min_logit_dev_;
   // sparse maps (block_out_: each block's output, with overlap_upsamples)
   Tensor input_, a_, b_, cat_;
