@@ -42,6 +42,28 @@ def test_rewrites_config_keeps_tensors(tmp_path):
     assert str(tmp_path).encode() not in open(dst, "rb").read()
 
 
+def test_hard_negatives_path(tmp_path):
+    """A mined run names its hard-negatives file by the GPU machine's path: refused until renamed."""
+    cfg = tiny_config()
+    cfg.data.twinset = "build-data/twinset_bg2000"
+    cfg.data.hard_negatives = str(tmp_path / "run" / "hard_negatives.json")
+    cfg.data.hard_negative_share = 0.3
+    src = str(tmp_path / "mined.safetensors")
+    export_model(random_model(cfg, 5), src, fp16=True)
+    dst = str(tmp_path / "shipped.safetensors")
+    with pytest.raises(ValueError, match=r"config\.data\.hard_negatives = "):
+        retag(src, dst, score_threshold=0.25)
+    with pytest.raises(ValueError, match="not ''"):
+        retag(src, dst, hard_negatives="")
+    assert not (tmp_path / "shipped.safetensors").exists()
+    out = retag(src, dst, score_threshold=0.25, hard_negatives="build-train/run/hard_negatives.json")
+    assert out["hard_negatives"] == "build-train/run/hard_negatives.json"
+    c1 = Config.from_json(safetensors_io.load_file(dst)[1]["config"])
+    assert c1.data.hard_negatives == "build-train/run/hard_negatives.json"
+    assert c1.data.hard_negative_share == 0.3 and c1.post.score_threshold == 0.25
+    assert str(tmp_path).encode() not in open(dst, "rb").read()
+
+
 def test_refusals(tmp_path, capsys):
     src = exported(tmp_path)
     dst = str(tmp_path / "x.safetensors")
