@@ -23,8 +23,11 @@
 #   EVAL_BUILD     build folder (default build/release, the one scripts/test.sh and demo.sh use)
 #   EVAL_JOBS      parallel build jobs (default: nproc)
 #   EVAL_SPLIT     test (default: the held-out scenarios examples/digital_twin/scenarios/test,
-#                  for reporting) or val (examples/digital_twin/scenarios/val, for choosing
-#                  detector settings without looking at the test set)
+#                  for reporting), val (examples/digital_twin/scenarios/val, for choosing
+#                  detector settings without looking at the test set) or unseen
+#                  (examples/digital_twin/scenarios/unseen: drone sizes the training never saw,
+#                  other scenes and seeds; a robustness check that chooses nothing; its
+#                  scenario files say "split": "test", the twin's name for held-out data)
 #   EVAL_DATA      dataset cache root (default $EVAL_BUILD/eval_data)
 #   EVAL_DATASET   a test dataset folder made earlier (DIR/test/NAME.las and .labels.jsonl), used
 #                  as it is instead of the cache lookup (the GPU machine, where drone-twin
@@ -58,7 +61,10 @@ data_root=${EVAL_DATA:-$build/eval_data}
 plots=${EVAL_PLOTS:-1}
 here=examples/pointpillars_drone/model_eval
 split=${EVAL_SPLIT:-test}
-case "$split" in test|val) ;; *) echo "eval_model: EVAL_SPLIT: '$split' is not test or val" >&2; exit 1 ;; esac
+case "$split" in test|val|unseen) ;; *) echo "eval_model: EVAL_SPLIT: '$split' is not test, val or unseen" >&2; exit 1 ;; esac
+# The twin knows the splits train / val / test; the unseen scenarios are held out too ("test").
+twin_split=$split
+[ "$split" = unseen ] && twin_split=test
 scen_dir=examples/digital_twin/scenarios/$split
 
 die() { echo "eval_model: $*" >&2; exit 1; }
@@ -127,9 +133,9 @@ else
   mkdir -p "$tmp/$split"
   for s in "${scenarios[@]}"; do
     n=$(python3 -c 'import json,sys; print(json.load(open(sys.argv[1]))["name"])' "$s")
-    [ -f "$tmp/raw/$split/$n.las" ] || die "$s: sequence $n is not in the $split split (its \"split\" must be \"$split\")"
-    python3 examples/pointpillars_drone/demo/crop_las.py "$tmp/raw/$split/$n.las" "$tmp/$split/$n.las" >/dev/null
-    cp "$tmp/raw/$split/$n.labels.jsonl" "$tmp/$split/"
+    [ -f "$tmp/raw/$twin_split/$n.las" ] || die "$s: sequence $n is not in the $twin_split split (its \"split\" must be \"$twin_split\")"
+    python3 examples/pointpillars_drone/demo/crop_las.py "$tmp/raw/$twin_split/$n.las" "$tmp/$split/$n.las" >/dev/null
+    cp "$tmp/raw/$twin_split/$n.labels.jsonl" "$tmp/$split/"
   done
   cp "$tmp/raw/manifest.json" "$tmp/raw/hard_cases.jsonl" "$tmp/"
   rm -rf "$tmp/raw"

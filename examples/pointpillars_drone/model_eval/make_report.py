@@ -8,7 +8,7 @@ test set and of each sequence, with >= 10 and >= 3 returns; drone-detect's logs)
 cached test dataset (labels, manifest), and writes OUT/report.md and OUT/summary.json.
 
     make_report.py --out OUT --weights W --data DATA --devices cpu [cuda-fp32 cuda-fp16] \
-        --sequences NAME... [--split test|val] [--scenarios DIR]
+        --sequences NAME... [--split test|val|unseen] [--scenarios DIR]
 
 Every table says that its data is simulated. Nothing is computed here that drone-eval did not
 count, except the summaries of the labels (boxes per sequence and by number of returns) and
@@ -86,7 +86,11 @@ def scenario_summary(path):
     monitor = "station-keeping" if mon.get("type", "station") == "station" else f"moving ({mon['type']})"
     if "yaw_deg" in mon:
         monitor += f", heading {mon['yaw_deg']:g} deg"
-    kinds = [t["trajectory"]["type"] for t in s["targets"]]
+    # A drone mesh other than the Iris at scale 1 (what the training saw) is named with its flight.
+    kinds = [t["trajectory"]["type"]
+             + (f" ({t.get('mesh', 'iris')} x{t.get('mesh_scale', 1):g})"
+                if t.get("mesh", "iris") != "iris" or t.get("mesh_scale", 1) != 1 else "")
+             for t in s["targets"]]
     return {"scene": scene, "monitor": monitor, "drones": len(kinds), "flights": ", ".join(kinds),
             "seed": s.get("seed", 1), "duration_s": s.get("duration_s", 10)}
 
@@ -98,7 +102,7 @@ def main(argv=None):
     ap.add_argument("--data", required=True)
     ap.add_argument("--devices", nargs="+", required=True)
     ap.add_argument("--sequences", nargs="+", required=True)
-    ap.add_argument("--split", default="test", choices=["test", "val"],
+    ap.add_argument("--split", default="test", choices=["test", "val", "unseen"],
                     help="the dataset's folder DATA/SPLIT and the scenarios' folder (default test)")
     ap.add_argument("--scenarios", default=None, help="default examples/digital_twin/scenarios/SPLIT")
     a = ap.parse_args(argv)
@@ -130,13 +134,15 @@ def main(argv=None):
 
     lines = [f"# Model evaluation: `{a.weights}`", "",
              f"**All data here is simulated (the digital twin)**: "
-             + ("held-out test scenarios the training never saw " if a.split == "test" else
-                "validation scenarios (for choosing detector settings; not the test set) ")
+             + {"test": "held-out test scenarios the training never saw ",
+                "val": "validation scenarios (for choosing detector settings; not the test set) ",
+                "unseen": "unseen scenarios: drone sizes the training never saw, other scenes and seeds "
+                          "(a robustness check, run after the model was chosen; it chooses nothing) "}[a.split]
              + f"(`{a.scenarios}/*.json`, dataset `{a.data}`). The model has never been scored on a real LiDAR frame.", "",
              f"weights: `{a.weights}` ({len(wbytes):,} bytes, sha256 `{wsha[:16]}...`); detector: `drone-detect` "
              f"(C++), runs: {', '.join(a.devices)}; evaluation: `drone-eval`, 3D IoU >= 0.3.", ""]
 
-    lines += [("## Test set (" if a.split == "test" else "## Validation set (") + SIM + ")", ""]
+    lines += [{"test": "## Test set (", "val": "## Validation set (", "unseen": "## Unseen set ("}[a.split] + SIM + ")", ""]
     rows = []
     for n, sc, st in seq_rows:
         rows.append([f"`{n}`", sc.get("scene", "?"), sc.get("monitor", "?"), f"{sc.get('drones', '?')}: {sc.get('flights', '?')}",

@@ -154,7 +154,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description="Example frames with true and predicted boxes.")
     ap.add_argument("--run", required=True, help="OUT/runs/DEVICE of scripts/eval_model.sh")
     ap.add_argument("--data", required=True, help="the cached dataset (DATA/SPLIT/NAME.las)")
-    ap.add_argument("--split", default="test", choices=["test", "val"])
+    ap.add_argument("--split", default="test", choices=["test", "val", "unseen"])
     ap.add_argument("--out", required=True)
     ap.add_argument("--weights", default="")
     ap.add_argument("--dpi", type=int, default=80)

@@ -194,7 +194,7 @@ def case_report(a):
     os.makedirs(os.path.join(data, "test"))
     os.makedirs(scen)
     json.dump({"name": "s1", "seed": 3, "scene": {"kind": "lock", "height": 7}, "monitor": {"type": "station", "position": [0, 0, 0]},
-               "targets": [{"track_id": 1, "trajectory": {"type": "line", "start": [8, 0, 0], "velocity": [1, 0, 0]}}]},
+               "targets": [{"track_id": 1, "mesh_scale": 0.6, "trajectory": {"type": "line", "start": [8, 0, 0], "velocity": [1, 0, 0]}}]},
               open(os.path.join(scen, "s1.json"), "w"))
     labels = [{"sequence": "s1", "frame": 0, "time": 5.0, "boxes": [box(8, 0, 0.5, track_id=1, points=25)]},
               {"sequence": "s1", "frame": 1, "time": 5.1, "boxes": [box(8.1, 0, 0.5, track_id=1, points=4)]},
@@ -245,6 +245,17 @@ def case_report(a):
         if l.startswith("## "):
             check("simulated" in l, f"section without 'simulated': {l}")
     check("NOT the paper's rule" in rep, "the >= 3 table is labelled as not the paper's rule")
+    check("| 1: line (iris x0.6) |" in rep, "a drone mesh scale the training never saw is named with its flight")
+    check("## Test set (" in rep and "held-out test scenarios" in rep, "the test split's title")
+    # The unseen split: the same run read from DATA/unseen, titled as the robustness check it is.
+    os.makedirs(os.path.join(data, "unseen"))
+    shutil.copy(lp, os.path.join(data, "unseen", "s1.labels.jsonl"))
+    poison(os.path.join(out, "report.md"), os.path.join(out, "summary.json"))
+    run(cmd + ["--split", "unseen"])
+    rep_u = open(os.path.join(out, "report.md")).read()
+    check("## Unseen set (" in rep_u and "it chooses nothing" in rep_u and "## Test set (" not in rep_u,
+          "the unseen split's title and purpose")
+    check("| cpu | 0 | 2 | 1 | 1 | 1 | 0.000 | 0.000 | 0.000 | n/a |" in rep_u, "the unseen split's >= 10 overall row")
     # A detection whose time is 50 ms off its frame's: drone-eval counts it, the report refuses.
     bad = json.load(open(os.path.join(rd, "eval_min10.json")))
     bad["counts"]["time_mismatches"] = 1
