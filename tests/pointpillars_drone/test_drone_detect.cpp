@@ -126,6 +126,7 @@ TEST_CASE("drone-detect rejects bad arguments and bad files with a message", "[d
   usage_error("--weights w --window -5 x.las", "--window must be a positive");
   usage_error("--weights w --sensor-transform 2,0,0,0,0,1,0,0,0,0,1,0,0,0,0,1 x.las", "not rigid");
   usage_error("--weights w --cluster-ring-ratio -1 x.las", "--cluster-ring-ratio must be a finite number >= 0");
+  usage_error("--weights w --cluster-guard-height -0.5 x.las", "--cluster-guard-height must be a finite number >= 0");
   usage_error("--weights w --cluster-extent nan x.las", "--cluster-extent");
   usage_error("--weights w --cluster-connect inf x.las", "--cluster-connect");
   usage_error("--weights w --cluster-min-points 0 x.las", "--cluster-min-points must be a whole number >= 1");

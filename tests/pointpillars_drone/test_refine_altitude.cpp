@@ -149,6 +149,39 @@ TEST_CASE("a pole is not a drone; without a cluster a box stays or is dropped", 
   CHECK(dropped[0].box.z == Approx(1.5f));
 }
 
+TEST_CASE("a thin pole hit in clumps 0.8 m apart: the default 0.5 m shells miss it, 1.0 m ones do not", "[refine_altitude]") {
+  // A structure the scan crosses at several heights 0.8 m apart in one frame: each clump alone
+  // is compact with nothing within 0.5 m above or below it, so only shells taller than the gap
+  // see that the structure continues.
+  std::vector<P> pole;
+  for (int k = 0; k < 5; ++k)
+    for (int i = 0; i < 3; ++i) pole.push_back({0.02f * float(i), 0, -2.0f + 0.8f * float(k) + 0.01f * float(i)});
+  AltitudeRefineOptions half = keep();
+  REQUIRE(half.guard_m == 0.5);  // the default
+  std::vector<Detection> with_half{box_at(0, 0, -0.3f)};
+  CHECK(refine_altitude(with_half, pole.data(), pole.size(), AnchorConfig{}, half) == 1);
+  CHECK(std::abs(with_half[0].box.z - (-0.4f)) < 0.05f);  // a clump taken for a drone
+  AltitudeRefineOptions tall = keep();
+  tall.guard_m = 1.0;  // drone-detect --cluster-guard-height 1.0
+  std::vector<Detection> with_tall{box_at(0, 0, -0.3f)};
+  CHECK(refine_altitude(with_tall, pole.data(), pole.size(), AnchorConfig{}, tall) == 0);
+  CHECK(with_tall[0].box.z == -0.3f);  // every clump has another within 1.0 m: no cluster
+  // A drone 1.2 m above the pole's top in the same column is still found with 1.0 m shells; one
+  // 0.8 m above it would not be (the price of taller shells, why 0.5 m stays the default).
+  std::vector<P> both = pole;
+  for (int i = 0; i < 6; ++i) both.push_back({0.1f * float(i % 3), 0.05f * float(i / 3), 2.4f});
+  std::vector<Detection> drone{box_at(0, 0, 1.9f)};
+  CHECK(refine_altitude(drone, both.data(), both.size(), AnchorConfig{}, tall) == 1);
+  CHECK(drone[0].box.z == Approx(2.4f));
+  std::vector<P> close = pole;
+  for (int i = 0; i < 6; ++i) close.push_back({0.1f * float(i % 3), 0.05f * float(i / 3), 2.0f});
+  std::vector<Detection> near{box_at(0, 0, 1.9f)};
+  CHECK(refine_altitude(near, close.data(), close.size(), AnchorConfig{}, tall) == 0);
+  std::vector<Detection> near_half{box_at(0, 0, 1.9f)};
+  CHECK(refine_altitude(near_half, close.data(), close.size(), AnchorConfig{}, half) == 1);
+  CHECK(near_half[0].box.z == Approx(2.0f));
+}
+
 TEST_CASE("the ring test: a roof edge continues past the footprint, a second drone does not count", "[refine_altitude]") {
   std::vector<P> pts;
   // A roof edge at z 1.0: a 0.2 m wide strip of returns along y from -3 to 3 m, through the box.

@@ -60,6 +60,8 @@ options:
                         (default 1.0; 0 turns the test off)
   --cluster-guard R     and the 0.5 m just below and above it hold at most R times its points
                         (default 0.25; a negative R turns the test off)
+  --cluster-guard-height M
+                        the height of those two shells (default 0.5 m)
   --cluster-ring M      and the returns within M metres around its footprint at its height
                         number at most --cluster-ring-ratio R times its points (default M 0:
                         off; R 2)
@@ -178,6 +180,9 @@ int main(int argc, char** argv) {
       refine.max_extent_m = parse_numbers(a, value(), 1)[0];  // parse_numbers refuses non-finite values
     } else if (a == "--cluster-guard") {
       refine.guard_ratio = parse_numbers(a, value(), 1)[0];
+    } else if (a == "--cluster-guard-height") {
+      refine.guard_m = parse_numbers(a, value(), 1)[0];
+      if (!(refine.guard_m >= 0)) usage_error("--cluster-guard-height must be a finite number >= 0");
     } else if (a == "--cluster-ring") {
       refine.ring_m = parse_numbers(a, value(), 1)[0];
     } else if (a == "--cluster-connect") {
