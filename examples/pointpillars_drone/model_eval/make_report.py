@@ -78,6 +78,15 @@ def timing_of(log_path):
     return (float(m.group(1)) if m else None), (int(frames.group(1)) if frames else None)
 
 
+# The evaluation's splits: the section title and what the data is for, in one place.
+SPLITS = {
+    "test": ("Test set", "held-out test scenarios the training never saw "),
+    "val": ("Validation set", "validation scenarios (for choosing detector settings; not the test set) "),
+    "unseen": ("Unseen set", "unseen scenarios: drone sizes the training never saw, other scenes and seeds "
+                             "(a robustness check, run after the model was chosen; it chooses nothing) "),
+}
+
+
 def scenario_summary(path):
     s = load_json(path)
     sc = s.get("scene", {"kind": "field", "height": 10})
@@ -102,7 +111,7 @@ def main(argv=None):
     ap.add_argument("--data", required=True)
     ap.add_argument("--devices", nargs="+", required=True)
     ap.add_argument("--sequences", nargs="+", required=True)
-    ap.add_argument("--split", default="test", choices=["test", "val", "unseen"],
+    ap.add_argument("--split", default="test", choices=sorted(SPLITS),
                     help="the dataset's folder DATA/SPLIT and the scenarios' folder (default test)")
     ap.add_argument("--scenarios", default=None, help="default examples/digital_twin/scenarios/SPLIT")
     a = ap.parse_args(argv)
@@ -134,15 +143,12 @@ def main(argv=None):
 
     lines = [f"# Model evaluation: `{a.weights}`", "",
              f"**All data here is simulated (the digital twin)**: "
-             + {"test": "held-out test scenarios the training never saw ",
-                "val": "validation scenarios (for choosing detector settings; not the test set) ",
-                "unseen": "unseen scenarios: drone sizes the training never saw, other scenes and seeds "
-                          "(a robustness check, run after the model was chosen; it chooses nothing) "}[a.split]
+             + SPLITS[a.split][1]
              + f"(`{a.scenarios}/*.json`, dataset `{a.data}`). The model has never been scored on a real LiDAR frame.", "",
              f"weights: `{a.weights}` ({len(wbytes):,} bytes, sha256 `{wsha[:16]}...`); detector: `drone-detect` "
              f"(C++), runs: {', '.join(a.devices)}; evaluation: `drone-eval`, 3D IoU >= 0.3.", ""]
 
-    lines += [{"test": "## Test set (", "val": "## Validation set (", "unseen": "## Unseen set ("}[a.split] + SIM + ")", ""]
+    lines += [f"## {SPLITS[a.split][0]} (" + SIM + ")", ""]
     rows = []
     for n, sc, st in seq_rows:
         rows.append([f"`{n}`", sc.get("scene", "?"), sc.get("monitor", "?"), f"{sc.get('drones', '?')}: {sc.get('flights', '?')}",
