@@ -24,6 +24,7 @@ import sys
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import jsonl  # noqa: E402
 import matching  # noqa: E402
+from splits import SPLITS  # noqa: E402
 
 SIM = "simulated data: digital twin"
 TARGET_RECALL, TARGET_PRECISION = 0.90, 0.97   # issue 7, drones with >= 10 returns, 3D IoU >= 0.3
@@ -76,15 +77,6 @@ def timing_of(log_path):
     m = re.search(r"backbone \+ head\s+mean\s+([0-9.]+) ms", text)
     frames = re.search(r"drone-detect: (\d+) frames", text)
     return (float(m.group(1)) if m else None), (int(frames.group(1)) if frames else None)
-
-
-# The evaluation's splits: the section title and what the data is for, in one place.
-SPLITS = {
-    "test": ("Test set", "held-out test scenarios the training never saw "),
-    "val": ("Validation set", "validation scenarios (for choosing detector settings; not the test set) "),
-    "unseen": ("Unseen set", "unseen scenarios: drone sizes the training never saw, other scenes and seeds "
-                             "(a robustness check, run after the model was chosen; it chooses nothing) "),
-}
 
 
 def scenario_summary(path):

@@ -32,6 +32,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "demo"))
 import plot_demo  # noqa: E402  (box_corners, side_rect, frame_points, read_jsonl)
 import matching  # noqa: E402
+from splits import SPLITS  # noqa: E402
 
 
 def fail(msg):
@@ -154,7 +155,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description="Example frames with true and predicted boxes.")
     ap.add_argument("--run", required=True, help="OUT/runs/DEVICE of scripts/eval_model.sh")
     ap.add_argument("--data", required=True, help="the cached dataset (DATA/SPLIT/NAME.las)")
-    ap.add_argument("--split", default="test", choices=["test", "val", "unseen"])
+    ap.add_argument("--split", default="test", choices=sorted(SPLITS))
     ap.add_argument("--out", required=True)
     ap.add_argument("--weights", default="")
     ap.add_argument("--dpi", type=int, default=80)

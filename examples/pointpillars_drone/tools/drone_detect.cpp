@@ -58,10 +58,11 @@ options:
   --no-refine-altitude  report the network's z as decoded, keep every box
   --cluster-extent M    a drone-like cluster spans at most M metres in bird's-eye view
                         (default 1.0; 0 turns the test off)
-  --cluster-guard R     and the 0.5 m just below and above it hold at most R times its points
-                        (default 0.25; a negative R turns the test off)
+  --cluster-guard R     and the two shells just below and above it (--cluster-guard-height
+                        each) hold at most R times its points (default 0.25; a negative R
+                        turns the test off)
   --cluster-guard-height M
-                        the height of those two shells (default 0.5 m)
+                        the height of each of those two shells (default 0.5 m)
   --cluster-ring M      and the returns within M metres around its footprint at its height
                         number at most --cluster-ring-ratio R times its points (default M 0:
                         off; R 2)
