@@ -179,7 +179,7 @@ add_subdirectory(labelling)
 # by the python3 first on PATH (standard library only) against the drone-eval executable.
 find_program(SCATTERCONV_PYTHON3 NAMES python3 DOC "python3 for the laspy peer check")
 if(TARGET drone_eval AND SCATTERCONV_PYTHON3)
-  foreach(_case iou matching merge report variants)
+  foreach(_case iou matching merge report variants cross_frame)
     add_test(NAME model_eval_${_case}
              COMMAND ${SCATTERCONV_PYTHON3}
                      ${CMAKE_CURRENT_SOURCE_DIR}/../../examples/pointpillars_drone/model_eval/test_model_eval.py

@@ -13,6 +13,8 @@ CASE:
              reported by drone-eval as unlabelled, named errors on bad input
   report     make_report.py on a small run scored by drone-eval: its tables carry drone-eval's
              counts, every table header says the data is simulated, a time mismatch is an error
+  cross_frame  cross_frame.py's height check across frames against a hand-worked sequence:
+             which detections it drops, lines kept unchanged, named errors on bad input
   variants   compare_variants.py on two runs scored by drone-eval: each row carries that run's
              counts and the P / R / F1 they give, per range bin too; named errors on bad input
 
@@ -183,6 +185,46 @@ def case_merge(a):
     check(p.returncode != 0 and "expected NAME=LABELS.jsonl,DETECTIONS.jsonl" in p.stderr, f"bad spec named: {p.stderr.strip()}")
 
 
+def case_cross_frame(a):
+    """cross_frame.py against a hand-worked sequence: a structure whose height jumps, two drones
+    stacked in one column and detected in turn, a slow climber, a sequence boundary."""
+    tool = os.path.join(HERE, "cross_frame.py")
+    labels = [{"sequence": "a" if f < 6 else "b", "frame": f, "time": 0.1 * f, "boxes": []} for f in range(7)]
+    dets = []
+    for f, z in enumerate([-2.0, -3.8, -2.5, -4.3, -2.0, -4.0]):      # the structure at (14, -9)
+        dets.append(det(f, 0.1 * f, 0.4, box(14, -9, z)) | {"id": f"pole{f}"})
+    for f in range(4):                                                 # stacked: 0.81 m apart in BEV
+        dets.append(det(f, 0.1 * f, 0.5, box(9, 0, 1.0) if f % 2 == 0 else box(9.1, -0.8, -0.5)) | {"id": f"stack{f}"})
+    for f in range(6):                                                 # climbing 0.3 m a frame
+        dets.append(det(f, 0.1 * f, 0.6, box(20, 5, 0.3 * f)) | {"id": f"climb{f}"})
+    dets.append(det(6, 0.6, 0.4, box(14, -9, -2.0)) | {"id": "pole_b6"})  # first frame of sequence b
+    lp, dp, kp = (os.path.join(a.work, n) for n in ("cf_labels.jsonl", "cf_dets.jsonl", "cf_kept.jsonl"))
+    write_jsonl(lp, labels)
+    write_jsonl(dp, dets)
+    every = {d["id"] for d in dets}
+    # Worked by hand: K = 1 drops every jump from the frame before; K = 2 keeps a height seen
+    # two frames back (the structure's f2-f5, the stacked pair's f2-f3).
+    for history, dropped in ((1, {"pole1", "pole2", "pole3", "pole4", "pole5", "stack1", "stack2", "stack3"}),
+                             (2, {"pole1", "stack1"})):
+        poison(kp)
+        run([sys.executable, tool, "--labels", lp, "--detections", dp, "--out", kp, "--history", str(history)])
+        kept_lines = open(kp).read().splitlines()
+        kept = {json.loads(l)["id"] for l in kept_lines}
+        check(kept == every - dropped, f"history {history}: dropped {sorted(every - kept)}, expected {sorted(dropped)}")
+        original = {json.loads(l)["id"]: l for l in open(dp).read().splitlines()}
+        check(all(original[json.loads(l)["id"]] == l for l in kept_lines), f"history {history}: kept lines changed")
+    # A larger jump allowance keeps everything; bad input is named.
+    poison(kp)
+    run([sys.executable, tool, "--labels", lp, "--detections", dp, "--out", kp, "--jump", "3"])
+    check(len(open(kp).read().splitlines()) == len(dets), "--jump 3 keeps every detection")
+    p = run([sys.executable, tool, "--labels", lp, "--detections", dp, "--out", kp, "--history", "0"], expect_ok=False)
+    check(p.returncode != 0 and "--history 0" in p.stderr, f"--history 0 refused: {p.stderr.strip()}")
+    with open(dp, "a") as f:
+        f.write('{"frame": 1, "x": 0}\n')
+    p = run([sys.executable, tool, "--labels", lp, "--detections", dp, "--out", kp], expect_ok=False)
+    check(p.returncode != 0 and f"{dp}:{len(dets) + 1}: no y, z" in p.stderr, f"bad line named: {p.stderr.strip()}")
+
+
 def case_report(a):
     out = os.path.join(a.work, "report_out")
     data = os.path.join(a.work, "report_data")
@@ -315,14 +357,14 @@ def case_variants(a):
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("case", choices=["iou", "matching", "merge", "report", "variants"])
+    ap.add_argument("case", choices=["iou", "matching", "merge", "report", "variants", "cross_frame"])
     ap.add_argument("--drone-eval", required=True)
     ap.add_argument("--work", required=True)
     ap.add_argument("--seed", type=int, default=None)
     a = ap.parse_args()
     os.makedirs(a.work, exist_ok=True)
     {"iou": case_iou, "matching": case_matching, "merge": case_merge, "report": case_report,
-     "variants": case_variants}[a.case](a)
+     "variants": case_variants, "cross_frame": case_cross_frame}[a.case](a)
     if FAILURES:
         print(f"{len(FAILURES)} check(s) failed")
         sys.exit(1)
