@@ -25,34 +25,29 @@ Writes the kept detections (lines unchanged) to KEPT.jsonl, for drone-eval to sc
 prints how many were dropped per sequence. Every error names the file and line.
 """
 import argparse
-import json
 import math
+import os
 import sys
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import jsonl  # noqa: E402
 
 
 def fail(msg):
     sys.exit(f"cross_frame: {msg}")
 
 
-def read_jsonl(path, required):
-    rows = []
-    try:
-        f = open(path)
-    except OSError as e:
-        fail(f"{path}: {e.strerror}")
-    with f:
-        for n, line in enumerate(f, 1):
-            if not line.strip():
-                continue
-            try:
-                row = json.loads(line)
-            except json.JSONDecodeError as e:
-                fail(f"{path}:{n}: not JSON ({e.msg})")
-            missing = [k for k in required if k not in row]
-            if missing:
-                fail(f"{path}:{n}: no {', '.join(missing)}")
-            rows.append((row, line if line.endswith("\n") else line + "\n"))
-    return rows
+def read_rows(path, required):
+    """(row, line) pairs of a JSON-lines file: rows parsed and checked by jsonl.read_jsonl, lines
+    as written (blank ones skipped, as the reader skips them), so that kept ones go out unchanged."""
+    def missing(row):
+        absent = [k for k in required if k not in row]
+        return "no " + ", ".join(absent) if absent else None
+
+    rows = jsonl.read_jsonl(path, fail, check=missing)
+    with open(path, encoding="utf-8") as f:
+        lines = [l if l.endswith("\n") else l + "\n" for l in f if l.strip()]
+    return list(zip(rows, lines))
 
 
 def check_frames(labels, detections, radius, jump, history):
@@ -98,8 +93,8 @@ def main(argv=None):
         fail(f"--jump {a.jump}: needs a finite number of metres >= 0")
     if a.history < 1:
         fail(f"--history {a.history}: needs at least 1 frame")
-    labels = read_jsonl(a.labels, ["frame"])
-    detections = read_jsonl(a.detections, ["frame", "x", "y", "z"])
+    labels = read_rows(a.labels, ["frame"])
+    detections = read_rows(a.detections, ["frame", "x", "y", "z"])
     kept, dropped = check_frames(labels, detections, a.radius, a.jump, a.history)
     with open(a.out, "w") as f:
         for i in kept:
