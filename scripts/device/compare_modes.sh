@@ -1,8 +1,11 @@
 #!/usr/bin/env bash
 # On the device machine (the `run` tool), after verify_tree.sh, profile_detector.sh or
 # run_all.sh has built /tmp/cudabuild: modes of this tree's bench_detector_cuda against each
-# other, three rounds in turn on one card, so that an option (e.g. PDL) is measured against its
-# own "off" in the same run. Carry build-evaluator/eval_data.tgz.
+# other, so that an option (e.g. PDL) is measured against its own "off" in the same run. Each
+# mode runs in a process of its own (one bench_detector_cuda process runs its modes in the
+# benchmark's table order, and the mode that ran first was seen to differ: docs/network.md run
+# 7), three rounds, the order of the modes rotated from round to round. Carry
+# build-evaluator/eval_data.tgz.
 #
 #   bash scripts/device/compare_modes.sh "MODE/PREC" "MODE/PREC"...   # e.g. "sparse graph/fp16"
 #
@@ -18,13 +21,16 @@ bin=/tmp/cudabuild/pointpillars_drone/detector/bench_detector_cuda
 [ -x $bin ] || { echo "compare_modes.sh: build $bin first (verify_tree.sh)" >&2; exit 1; }
 mkdir -p /tmp/ed && [ -n "$(ls /tmp/ed 2>/dev/null)" ] || tar xzf build-evaluator/eval_data.tgz -C /tmp/ed
 las=$(ls /tmp/ed/*/test/test_field_enter_late.las | head -1)
-args=()
-for m in "$@"; do args+=(--mode "$m"); done
+modes=("$@")
+n=${#modes[@]}
 : > "$OUT/modes.log"
-for round in 1 2 3; do
-  echo "## round $round" >> "$OUT/modes.log"
-  timeout 150 $bin --weights models/ppdrone_drone.safetensors --las "$las" "${args[@]}" >> "$OUT/modes.log" 2>&1
-  echo "rc=$?" >> "$OUT/modes.log"
+for round in 0 1 2; do
+  for ((i = 0; i < n; ++i)); do
+    m=${modes[$(( (i + round) % n ))]}
+    echo "## round $((round + 1)): $m" >> "$OUT/modes.log"
+    timeout 100 $bin --weights models/ppdrone_drone.safetensors --las "$las" --mode "$m" >> "$OUT/modes.log" 2>&1
+    echo "rc=$?" >> "$OUT/modes.log"
+  done
 done
 python3 - "$OUT/modes.log" <<'EOF'
 import collections, sys

@@ -52,43 +52,6 @@ timeout 240 $build/test_network_cuda "[cuda]" > /tmp/net.log 2>&1
 echo "test_network_cuda rc=$?: $(grep -E 'All tests passed|test cases' /tmp/net.log | tail -1)"
 cat /tmp/ops.log /tmp/scan.log /tmp/pil.log /tmp/net.log > "$OUT/tests.log"
 grep -E "FAILED|failed" "$OUT/tests.log" | head -20
-cat > /tmp/kernels_md.py <<'EOF'
-import csv, io, re, sys, collections
-out = sys.argv[1]
-frames = 10  # the timed frames (NVTX range), every kernel of each
-import os
-for p in ("graph_fp16", "eager_fp16", "graph_fp32"):
-    if not os.path.exists(f"{out}/ncu_{p}.csv"): continue
-    # Without the NVTX filter: the 10 warm-up frames and the constructor's sizing pass too.
-    frames = 20 if os.path.exists(f"/tmp/unfiltered_{p}") else 10
-    if frames == 20: print(f"({p}: NVTX filter found nothing; all kernels of 20 frames + the sizing pass)")
-    text = open(f"{out}/ncu_{p}.csv").read()
-    start = text.find('"ID"')
-    if start < 0:
-        print(f"## {p}: no ncu rows\n"); continue
-    rows = [r for r in csv.DictReader(io.StringIO(text[start:])) if r["Metric Name"] == "gpu__time_duration.sum"]
-    total = collections.Counter(); count = collections.Counter(); grids = {}
-    for r in rows:
-        name = re.sub(r"\(.*", "", r["Kernel Name"]).strip()[:90]
-        total[name] += float(r["Metric Value"].replace(",", "")); count[name] += 1
-        grids.setdefault(name, r["Grid Size"] + " x " + r["Block Size"])
-    all_ns = sum(total.values())
-    print(f"## {p}: {len(rows)} kernels in {frames} frames = {len(rows)/frames:.1f} per frame, "
-          f"{all_ns/frames/1000:.1f} us of kernel time per frame\n")
-    print("| kernel | per frame | us per frame | us each | share | a grid x block |\n|---|---:|---:|---:|---:|---|")
-    for name, ns in total.most_common(40):
-        print(f"| `{name}` | {count[name]/frames:.1f} | {ns/frames/1000:.2f} | {ns/count[name]/1000:.2f} | "
-              f"{100*ns/all_ns:.1f}% | {grids[name]} |")
-    print()
-    per = len(rows) // frames  # one frame's kernels in launch order (the frames repeat them)
-    print(f"### {p}: the first frame's {per} kernels in order\n")
-    print("| # | kernel | grid x block | us |\n|---:|---|---|---:|")
-    for i, r in enumerate(rows[:per]):
-        name = re.sub(r"\(.*", "", r["Kernel Name"]).strip()[:70]
-        print(f"| {i} | `{name}` | {r['Grid Size']} x {r['Block Size']} | "
-              f"{float(r['Metric Value'].replace(',', '')) / 1000:.2f} |")
-    print()
-EOF
 mkdir -p /tmp/ed && tar xzf build-evaluator/eval_data.tgz -C /tmp/ed
 las=$(ls /tmp/ed/*/test/test_field_enter_late.las | head -1)
 bench=$build/pointpillars_drone/detector/bench_detector_cuda
@@ -118,7 +81,7 @@ profile() {  # TAG MODE
     echo "ncu $tag without the NVTX filter rc=$? ($(grep -c gpu__time_duration "$OUT/ncu_$tag.csv") kernels)"
     touch /tmp/unfiltered_$tag
   fi
-  python3 /tmp/kernels_md.py "$OUT" > "$OUT/kernels.md"
+  python3 scripts/device/kernels_md.py "$OUT" graph_fp16 eager_fp16 graph_fp32 > "$OUT/kernels.md"
 }
 [ "$quick" = 1 ] && exit 0
 profile graph_fp16 "sparse graph/fp16"

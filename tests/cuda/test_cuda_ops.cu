@@ -223,11 +223,31 @@ SparseTensor<float> cpu_op(Op op, const SparseTensor<float>& in, const std::vect
   }
 }
 
+// How a sparse / transposed conv's output sites are found (sites.cuh), cycled over the
+// variants so that each configuration meets all three: the path's own choice (gathered where
+// the path builds an input index: tiled, gather_gemm), gathered through an input index the
+// caller gives (every path), marked (Context::gathered_site_passes off).
+enum class SitePass { own, given_index, marked };
+const char* site_pass_name(SitePass s) {
+  return s == SitePass::own ? "the path's own" : s == SitePass::given_index ? "gathered, index given" : "marked";
+}
+
 template <class T>
 void gpu_op(scu::Context& ctx, Op op, const scu::DeviceSparseTensor<T>& in, const T* w, const T* b,
-            int cout, const Conv2dParams& p, bool relu, scu::DeviceSparseTensor<T>& out) {
+            int cout, const Conv2dParams& p, bool relu, scu::DeviceSparseTensor<T>& out,
+            SitePass pass = SitePass::own) {
   scu::ConvOptions o;
   o.relu = relu;
+  ctx.gathered_site_passes = pass != SitePass::marked;
+  scu::DeviceSiteIndex given;
+  if (pass == SitePass::given_index && op != Op::submanifold) {
+    scu::build_site_index(ctx, in, given);
+    o.input_index = &given;
+  }
+  struct Sync {  // given dies at the return: its kernels' reads first
+    scu::Context& c;
+    ~Sync() { c.synchronize(); }
+  } sync{ctx};
   switch (op) {
     case Op::sparse: scu::sparse_conv2d_into(ctx, in, w, b, cout, p, out, o); break;
     case Op::submanifold: {
@@ -327,12 +347,14 @@ void compare_op(scu::Context& ctx, Op op, SparseTensor<float> in, int cout, cons
                        << p.padding[1] << " d " << p.dilation[0] << "," << p.dilation[1] << " grid "
                        << in.batch << "x" << in.height << "x" << in.width << " sites "
                        << in.num_sites());
+      const SitePass pass = SitePass((2 * variant + int(count == scu::SiteCount::device)) % 3);
+      INFO("site pass: " << site_pass_name(pass));
       scu::DeviceSparseTensor<T> out;
-      gpu_op<T>(ctx, op, din, dw.get(), with_bias ? db.get() : nullptr, cout, p, relu, out);
+      gpu_op<T>(ctx, op, din, dw.get(), with_bias ? db.get() : nullptr, cout, p, relu, out, pass);
       poison(out);
       const uint64_t two_groups_before = ctx.ws.tiled_two_group_launches;
       const uint64_t fused_before = ctx.ws.fused_gemm_calls;
-      gpu_op<T>(ctx, op, din, dw.get(), with_bias ? db.get() : nullptr, cout, p, relu, out);
+      gpu_op<T>(ctx, op, din, dw.get(), with_bias ? db.get() : nullptr, cout, p, relu, out, pass);
       check_same(scu::to_host(ctx, out), ref);
       // The paths a variant asks for ran (the host may decline them silently, right either way),
       // and none ran where the options rule it out.
@@ -357,6 +379,7 @@ void compare_op(scu::Context& ctx, Op op, SparseTensor<float> in, int cout, cons
   ctx.tiled_stages = 0;
   ctx.tiled_tap_groups = 0;
   ctx.fused_gemm_epilogue = true;
+  ctx.gathered_site_passes = true;
 }
 
 // On a non-blocking stream of its own, with programmatic_launch on (off by default): where the
@@ -540,6 +563,27 @@ TEMPLATE_TEST_CASE("dense im2col + cuBLAS matches the CPU im2col", "[cuda]", flo
   }
 }
 
+namespace {
+
+// The site grid a correct output index holds for the first n sites of t: row r at site r, -1
+// elsewhere (in particular at the sites that did not fit).
+std::vector<int32_t> expected_index(const SparseTensor<float>& t, int64_t n) {
+  std::vector<int32_t> g(size_t(t.batch) * t.height * t.width, -1);
+  for (int64_t r = 0; r < n; ++r)
+    g[size_t(sc::raster_key(t.coords[3 * r], t.coords[3 * r + 1], t.coords[3 * r + 2], t.height,
+                            t.width))] = int32_t(r);
+  return g;
+}
+
+std::vector<int32_t> download_index(const scu::DeviceSiteIndex& ix) {
+  std::vector<int32_t> g(size_t(ix.cells()));
+  SCATTERCONV_CUDA_CHECK(cudaMemcpy(g.data(), ix.grid.data(), sizeof(int32_t) * g.size(),
+                                    cudaMemcpyDeviceToHost));
+  return g;
+}
+
+}  // namespace
+
 TEMPLATE_TEST_CASE("sparse concat matches the CPU", "[cuda]", float, __half) {
   scu::Context ctx;
   // Channels 5 | 8 | 3: the element-wise gather; 8 | 16 | 24: 16-byte chunks for both types;
@@ -553,14 +597,33 @@ TEMPLATE_TEST_CASE("sparse concat matches the CPU", "[cuda]", float, __half) {
     ctx.site_count = count;
     auto da = scu::to_device(ctx, convert<TestType>(a)), db = scu::to_device(ctx, convert<TestType>(b)),
          dc = scu::to_device(ctx, convert<TestType>(c));
-    scu::DeviceSparseTensor<TestType> out;
-    scu::sparse_concat_into<TestType>(ctx, {&da, &db, &dc}, out);
-    poison(out);
-    scu::sparse_concat_into<TestType>(ctx, {&da, &db, &dc}, out);
-    auto h = scu::to_host(ctx, out);
     auto hf = ref;
     if (std::is_same<TestType, __half>::value) round_to_half(hf.features);
-    check_same(h, hf);
+    // The union of sites: a mark kernel per input and the scan (no input indices given, or
+    // gathered_site_passes off), or one kernel reading every input's index (all given).
+    scu::DeviceSiteIndex ia, ib, ic;
+    scu::build_site_index(ctx, da, ia);
+    scu::build_site_index(ctx, db, ib);
+    scu::build_site_index(ctx, dc, ic);
+    const std::vector<const scu::DeviceSiteIndex*> indices{&ia, &ib, &ic}, none;
+    struct Pass { const char* what; bool give, gathered; };
+    for (const Pass& pass : {Pass{"no indices given", false, true}, Pass{"indices given, gathered", true, true},
+                             Pass{"indices given, marked", true, false}}) {
+      INFO("site pass: " << pass.what);
+      ctx.gathered_site_passes = pass.gathered;
+      scu::DeviceSparseTensor<TestType> out;
+      scu::DeviceSiteIndex index;
+      scu::sparse_concat_into<TestType>(ctx, {&da, &db, &dc}, out, &index, pass.give ? indices : none);
+      poison(out);
+      SCATTERCONV_CUDA_CHECK(cudaMemset(index.grid.data(), 0x5A, sizeof(int32_t) * size_t(index.cells())));
+      scu::sparse_concat_into<TestType>(ctx, {&da, &db, &dc}, out, &index, pass.give ? indices : none);
+      check_same(scu::to_host(ctx, out), hf);
+      CHECK(download_index(index) == expected_index(ref, ref.num_sites()));
+    }
+    ctx.gathered_site_passes = true;
+    scu::DeviceSparseTensor<TestType> out;
+    CHECK_THROWS_WITH(scu::sparse_concat_into<TestType>(ctx, {&da, &db, &dc}, out, &ib, indices),
+                      Catch::Contains("input_indices[1] must not be the output index"));
   }
 }
 
@@ -865,23 +928,6 @@ SparseTensor<float> first_sites(const SparseTensor<float>& t, int64_t n) {
   p.coords.resize(size_t(n) * 3);
   p.features.resize(size_t(n) * size_t(t.channels));
   return p;
-}
-
-// The site grid a correct output index holds for the first n sites of t: row r at site r, -1
-// elsewhere (in particular at the sites that did not fit).
-std::vector<int32_t> expected_index(const SparseTensor<float>& t, int64_t n) {
-  std::vector<int32_t> g(size_t(t.batch) * t.height * t.width, -1);
-  for (int64_t r = 0; r < n; ++r)
-    g[size_t(sc::raster_key(t.coords[3 * r], t.coords[3 * r + 1], t.coords[3 * r + 2], t.height,
-                            t.width))] = int32_t(r);
-  return g;
-}
-
-std::vector<int32_t> download_index(const scu::DeviceSiteIndex& ix) {
-  std::vector<int32_t> g(size_t(ix.cells()));
-  SCATTERCONV_CUDA_CHECK(cudaMemcpy(g.data(), ix.grid.data(), sizeof(int32_t) * g.size(),
-                                    cudaMemcpyDeviceToHost));
-  return g;
 }
 
 template <class T>

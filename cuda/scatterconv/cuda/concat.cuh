@@ -1,6 +1,7 @@
 // Sparse concat on the GPU: feature maps of one grid joined along channels over the union of
 // their sites (a site missing from one input gets zeros in its channels), as
-// scatterconv::sparse_concat on the CPU. Sites: mask, scan, compaction; features: one gather
+// scatterconv::sparse_concat on the CPU. Sites: the union of the inputs' (sites.cuh), scan,
+// compaction; features: one gather
 // kernel through each input's site index, each output element written once (16 bytes per
 // thread where the channels and buffers allow).
 #pragma once
@@ -17,7 +18,7 @@
 namespace scatterconv::cuda {
 namespace detail {
 
-constexpr int kMaxConcatInputs = 8;
+constexpr int kMaxConcatInputs = kMaxUnion;  // sites.cuh's UnionCells takes as many grids
 
 template <class T>
 struct ConcatArgs {
@@ -91,7 +92,10 @@ struct ConcatOptions {
 };
 
 // input_indices: optional, one per input (each describing that input's sites); built into the
-// context's workspace where null. output_index, when given, receives the output's index.
+// context's workspace where null. With every input's index given, the output sites come from
+// one kernel reading them (Context::gathered_site_passes), else from a mark kernel per input
+// and the scan. output_index, when given, receives the output's index (it must not be one of
+// input_indices).
 template <class T>
 void sparse_concat_into(Context& ctx, const std::vector<const DeviceSparseTensor<T>*>& inputs,
                         DeviceSparseTensor<T>& out, DeviceSiteIndex* output_index = nullptr,
@@ -130,18 +134,32 @@ void sparse_concat_into(Context& ctx, const std::vector<const DeviceSparseTensor
             detail::capped_capacity(ctx, op, std::min(cap, cells), options.max_output_sites,
                                     options.overflow));
   DeviceSiteIndex& index = output_index ? *output_index : ctx.ws.out_index;
+  bool all_indices = !input_indices.empty();
+  for (size_t i = 0; i < input_indices.size(); ++i) {
+    const DeviceSiteIndex* ix = input_indices[i];
+    if (ix && (ix->batch != f.batch || ix->height != f.height || ix->width != f.width))
+      fail(op, "input_indices[", i, "] does not match the grid");
+    if (ix == &index) fail(op, "input_indices[", i, "] must not be the output index");
+    all_indices &= ix != nullptr;
+  }
   index.shape(f.batch, f.height, f.width);
   detail::begin_marks(ctx, cells);
-  TapGeometry same{1, 1, 1, 1, 0, 0, 1, 1, f.height, f.width, ConvDirection::forward};
-  for (const auto* t : inputs) detail::mark_reached(ctx, *t, same);
-  const int64_t sites = detail::finish_marks(ctx, index, out, options.overflow, options.needed_sites);
+  int64_t sites = 0;
+  if (all_indices && ctx.gathered_site_passes) {  // one kernel: the union of the inputs' indices
+    detail::UnionCells u{};
+    u.n = int(inputs.size());
+    for (size_t i = 0; i < inputs.size(); ++i) u.grid[i] = input_indices[i]->grid.data();
+    sites = detail::compact_sites(ctx, u, index, out, options.overflow, options.needed_sites);
+  } else {  // a mark kernel per input, then the scan
+    TapGeometry same{1, 1, 1, 1, 0, 0, 1, 1, f.height, f.width, ConvDirection::forward};
+    for (const auto* t : inputs) detail::mark_reached(ctx, *t, same);
+    sites = detail::finish_marks(ctx, index, out, options.overflow, options.needed_sites);
+  }
   detail::check_fits(op, sites, out.capacity, options.max_output_sites, options.overflow);
   while (ctx.ws.extra_index.size() < inputs.size())
     ctx.ws.extra_index.push_back(std::make_unique<DeviceSiteIndex>());
   for (size_t i = 0; i < inputs.size(); ++i) {
     const DeviceSiteIndex* ix = input_indices.empty() ? nullptr : input_indices[i];
-    if (ix && (ix->batch != f.batch || ix->height != f.height || ix->width != f.width))
-      fail(op, "input_indices[", i, "] does not match the grid");
     if (!ix) {
       build_site_index(ctx, *inputs[i], *ctx.ws.extra_index[i]);
       ix = ctx.ws.extra_index[i].get();

@@ -157,6 +157,13 @@ class Context {
   // measured on an H100 (docs/cuda.md, run 8), the capped fp16 backbone took 680 us with it
   // against 654 us without, fp32 1,719 against 1,717.
   bool programmatic_launch = false;
+  // Output sites of sparse / transposed convs and concats found by one kernel that reads the
+  // input's site index from each output cell (sites.cuh: ReachedCells, UnionCells), where that
+  // index is at hand: a conv given ConvOptions::input_index or whose path builds one (tiled,
+  // gather_gemm), a concat given every input's index. false, or where no index is at hand:
+  // a mark kernel per input scatters into a mask, then the scan reads it (one launch more per
+  // input). The same sites in the same order either way.
+  bool gathered_site_passes = true;
   bool programmatic() const { return programmatic_launch && programmatic_supported_; }
   bool programmatic_launch_supported() const { return programmatic_supported_; }
 

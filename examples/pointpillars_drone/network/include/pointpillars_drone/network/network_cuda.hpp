@@ -89,6 +89,11 @@ struct CudaNetworkOptions {
   // (docs/network.md, run 6) the fp16 frame took 0.546 ms with it against 0.518 ms without
   // (fp32: 1.091 against 1.108 ms, 1.5% faster with it).
   bool programmatic_launch = false;
+  // Sparse backbone: the site passes of the sparse convs, upsamples and concat as one kernel
+  // each that reads the input's site index (cuda::Context::gathered_site_passes, the
+  // library's default); false: a mark kernel per input, then the scan (nine launches more a
+  // frame). The same sites either way, so the same outputs.
+  bool gathered_site_passes = true;
   int device = 0;  // CUDA device ordinal
 };
 
