@@ -1,6 +1,7 @@
 // bench_conv_cuda: the CUDA backend against dense GPU convolution (im2col + cuBLAS, cuDNN) on the
 // paper's setting (504 x 504 grid, 5,124 active sites, 3x3, 16-256 channels) and the whole
-// backbone + head of DESIGN.md, fp32 and fp16, eager and replayed from a CUDA graph.
+// backbone + head of DESIGN.md, fp32 and fp16, eager and replayed from a CUDA graph; and the
+// site passes and the scan alone, per launch inside a graph (rows sites/ and scan/).
 //
 // Timing: CUDA events around each run, 10 warm-up runs, median of 200 runs (each Google
 // Benchmark entry runs its case once and reports that median as its manual time). Floors:
@@ -740,6 +741,124 @@ void bench_dense_backbone(benchmark::State& state, bool graph) {
 }
 #endif
 
+// ---- site passes and the scan alone, per launch inside a CUDA graph -----------------------
+// A graph of kGraphReps back-to-back launches of one case, timed per launch: what one site
+// pass or one scan costs inside the detector's graph, node overhead included, next to an empty
+// kernel's node (sites/empty-node). The site passes on the paper's scene (504 x 504, 5,124
+// LiDAR-like sites): a 3x3 stride-2 conv's output sites (252 x 252 cells, the detector's block
+// 1, mark kernel + scan), and a concat of three tensors with the scene's sites shifted by 0, 1
+// and 2 cells (504 x 504 cells), marked (a mark kernel per input + scan) and from the inputs'
+// indices (one kernel). The scan alone (scan.cuh, a 0/1 input near the scene's density,
+// compacted): a one-shot state (the site passes' until session 14: the last block clears it)
+// against a ScanBuffer's epochs (no clearing), at 2,048 to 262,144 items.
+constexpr int kGraphReps = 20;
+
+double graph_us_per_launch(const std::function<void()>& body) {
+  body();  // sizes what the body sizes, outside the capture
+  SCATTERCONV_CUDA_CHECK(cudaStreamSynchronize(g_stream));
+  cudaGraph_t graph = nullptr;
+  cudaGraphExec_t exec = nullptr;
+  SCATTERCONV_CUDA_CHECK(cudaStreamBeginCapture(g_stream, cudaStreamCaptureModeThreadLocal));
+  for (int i = 0; i < kGraphReps; ++i) body();
+  SCATTERCONV_CUDA_CHECK(cudaStreamEndCapture(g_stream, &graph));
+  SCATTERCONV_CUDA_CHECK(cudaGraphInstantiateWithFlags(&exec, graph, 0));
+  const double us =
+      median_us([&] { SCATTERCONV_CUDA_CHECK(cudaGraphLaunch(exec, g_stream)); }, 5, 100);
+  cudaGraphExecDestroy(exec);
+  cudaGraphDestroy(graph);
+  return us / kGraphReps;
+}
+
+void bench_empty_node(benchmark::State& state) {
+  const double us = graph_us_per_launch([] { empty_kernel<<<1, 32, 0, g_stream>>>(); });
+  report(state, "empty kernel node (graph)", us, 0, 0, false);
+}
+
+void bench_conv_site_pass(benchmark::State& state) {
+  scu::Context ctx(g_stream);
+  ctx.site_count = scu::SiteCount::device;
+  auto in = scu::to_device(ctx, scene(8, false));
+  scu::DeviceSiteIndex out_index;
+  Conv2dParams p;
+  p.padding = {1, 1};
+  p.stride = {2, 2};
+  const auto grid = sc::conv_output_grid(504, 504, p);
+  const auto g = sc::TapGeometry::make(p, grid[0], grid[1], sc::ConvDirection::forward);
+  scu::DeviceSparseTensor<float> out;
+  out.shape(1, grid[0], grid[1], 8, scu::detail::output_capacity(in.rows(), 1, g));
+  const double us =
+      graph_us_per_launch([&] { scu::detail::reached_sites(ctx, in, g, out, out_index); });
+  report(state, "site pass 3x3 s2 (252x252, marked) (graph)", us, 0,
+         double(grid[0]) * grid[1] * 8.0, false);
+}
+
+void bench_concat_site_pass(benchmark::State& state, bool from_indices) {
+  scu::Context ctx(g_stream);
+  ctx.site_count = scu::SiteCount::device;
+  ctx.concat_sites_from_indices = from_indices;
+  std::vector<scu::DeviceSparseTensor<__half>> ins;
+  std::vector<scu::DeviceSiteIndex> ix(3);
+  const auto base = scene(8, false);
+  for (int shift = 0; shift < 3; ++shift) {  // x + shift, the sites shifted off the grid dropped
+    sc::SparseTensor<float> t = base;
+    t.coords.clear();
+    t.features.clear();
+    for (int64_t r = 0; r < base.num_sites(); ++r) {
+      const int32_t* c = &base.coords[size_t(3 * r)];
+      if (c[2] + shift >= 504) continue;
+      t.coords.insert(t.coords.end(), {c[0], c[1], c[2] + shift});
+      t.features.insert(t.features.end(), base.features.begin() + 8 * r, base.features.begin() + 8 * (r + 1));
+    }
+    ins.push_back(scu::to_device(ctx, convert_tensor<__half>(t)));
+  }
+  for (int i = 0; i < 3; ++i) scu::build_site_index(ctx, ins[size_t(i)], ix[size_t(i)]);
+  const std::vector<const scu::DeviceSparseTensor<__half>*> in_ptrs{&ins[0], &ins[1], &ins[2]};
+  const std::vector<const scu::DeviceSiteIndex*> ix_ptrs{&ix[0], &ix[1], &ix[2]};
+  scu::DeviceSparseTensor<__half> out;
+  scu::DeviceSiteIndex out_index;
+  const double us = graph_us_per_launch(
+      [&] { scu::sparse_concat_into<__half>(ctx, in_ptrs, out, &out_index, ix_ptrs); });
+  report(state,
+         std::string("concat of 3 x 8 ch fp16 (504x504, ") +
+             (from_indices ? "sites from the indices" : "marked") + ") (graph)",
+         us, 0, 504.0 * 504 * 8, true);
+}
+
+struct CompactOp {  // the scan's epilogue for the benchmark: item i to its prefix where set
+  const int32_t* v;
+  int32_t* out;
+  __device__ int32_t value(int64_t i) const { return v[i]; }
+  __device__ void apply(int64_t i, int32_t e, int32_t x) const {
+    if (x) out[e] = int32_t(i);
+  }
+  __device__ void finish(int32_t) const {}
+};
+
+void bench_scan(benchmark::State& state, int64_t n, bool one_shot) {
+  std::mt19937 gen(5);
+  std::bernoulli_distribution bit(0.08);
+  std::vector<int32_t> host(static_cast<size_t>(n));
+  for (auto& x : host) x = bit(gen);
+  scu::DeviceBuffer<int32_t> v(static_cast<size_t>(n)), out(static_cast<size_t>(n));
+  SCATTERCONV_CUDA_CHECK(
+      cudaMemcpy(v.data(), host.data(), sizeof(int32_t) * size_t(n), cudaMemcpyHostToDevice));
+  const CompactOp op{v.data(), out.data()};
+  const int tiles = int(scu::detail::scan_tiles(n));
+  scu::DeviceBuffer<unsigned long long> words(size_t(tiles) + 2);
+  SCATTERCONV_CUDA_CHECK(
+      cudaMemset(words.data(), 0, sizeof(unsigned long long) * (size_t(tiles) + 2)));
+  scu::detail::ScanBuffer buf(n);
+  const double us = graph_us_per_launch([&] {
+    if (one_shot)
+      scu::detail::launch_scan_apply(words.data(), tiles, n, op, g_stream, false,
+                                     words.data() + 1 + tiles);
+    else
+      scu::detail::scan_apply(buf, n, op, g_stream);
+  });
+  report(state, "scan " + std::to_string(n) + (one_shot ? " one-shot" : " epochs") + " (graph)",
+         us, 0, double(n) * 8.0, false);
+}
+
 void register_all() {
   auto reg = [](const std::string& name, std::function<void(benchmark::State&)> fn) {
     benchmark::RegisterBenchmark(name.c_str(), [fn](benchmark::State& s) {
@@ -805,6 +924,15 @@ void register_all() {
         }
       }
     }
+  reg("sites/empty-node", [](benchmark::State& s) { bench_empty_node(s); });
+  reg("sites/down3x3/marked", [](benchmark::State& s) { bench_conv_site_pass(s); });
+  for (bool from_indices : {false, true})
+    reg(std::string("sites/concat3/") + (from_indices ? "from-indices" : "marked"),
+        [=](benchmark::State& s) { bench_concat_site_pass(s, from_indices); });
+  for (int64_t n : {2048, 16384, 65536, 262144})
+    for (bool one_shot : {true, false})
+      reg("scan/" + std::string(one_shot ? "one-shot/" : "epochs/") + std::to_string(n),
+          [=](benchmark::State& s) { bench_scan(s, n, one_shot); });
 #if defined(SCATTERCONV_BENCH_CUDNN)
   for (bool graph : {false, true}) {
     const std::string sfx = graph ? "graph" : "eager";

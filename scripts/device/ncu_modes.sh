@@ -8,6 +8,8 @@
 #
 #   bash scripts/device/ncu_modes.sh "MODE/PREC" "MODE/PREC"...
 #
+# NCU_CACHE=none: caches kept warm between the kernels as in the graph (ncu's default, all,
+# flushes them before each kernel, so latency-bound kernels read longer than they run there).
 # Builds bench_detector_cuda (run_all.sh configure, then ninja) unless /tmp/cudabuild has it.
 # $OUT: ncu_mode<i>.csv per mode and kernels.md (kernels_md.py's tables, mode i under the
 # heading "mode<i>"; the mode names are printed first).
@@ -36,7 +38,7 @@ for mode in "$@"; do
   gp=()
   case $mode in *graph*) gp=(--graph-profiling node) ;; esac
   rm -f /tmp/unfiltered_$tag
-  timeout 120 "$ncu_bin" --clock-control none "${gp[@]}" --nvtx --nvtx-include "timed/" \
+  timeout 120 "$ncu_bin" --clock-control none --cache-control "${NCU_CACHE:-all}" "${gp[@]}" --nvtx --nvtx-include "timed/" \
     --metrics gpu__time_duration.sum --csv --print-units base --log-file "$OUT/ncu_$tag.csv" \
     "$bench" --weights models/ppdrone_drone.safetensors --las "$las" --scenes 10 --frames 10 --mode "$mode" \
     > /tmp/ncu_$tag.txt 2>&1

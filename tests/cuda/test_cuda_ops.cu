@@ -223,31 +223,11 @@ SparseTensor<float> cpu_op(Op op, const SparseTensor<float>& in, const std::vect
   }
 }
 
-// How a sparse / transposed conv's output sites are found (sites.cuh), cycled over the
-// variants so that each configuration meets all three: the path's own choice (gathered where
-// the path builds an input index: tiled, gather_gemm), gathered through an input index the
-// caller gives (every path), marked (Context::gathered_site_passes off).
-enum class SitePass { own, given_index, marked };
-const char* site_pass_name(SitePass s) {
-  return s == SitePass::own ? "the path's own" : s == SitePass::given_index ? "gathered, index given" : "marked";
-}
-
 template <class T>
 void gpu_op(scu::Context& ctx, Op op, const scu::DeviceSparseTensor<T>& in, const T* w, const T* b,
-            int cout, const Conv2dParams& p, bool relu, scu::DeviceSparseTensor<T>& out,
-            SitePass pass = SitePass::own) {
+            int cout, const Conv2dParams& p, bool relu, scu::DeviceSparseTensor<T>& out) {
   scu::ConvOptions o;
   o.relu = relu;
-  ctx.gathered_site_passes = pass != SitePass::marked;
-  scu::DeviceSiteIndex given;
-  if (pass == SitePass::given_index && op != Op::submanifold) {
-    scu::build_site_index(ctx, in, given);
-    o.input_index = &given;
-  }
-  struct Sync {  // given dies at the return: its kernels' reads first
-    scu::Context& c;
-    ~Sync() { c.synchronize(); }
-  } sync{ctx};
   switch (op) {
     case Op::sparse: scu::sparse_conv2d_into(ctx, in, w, b, cout, p, out, o); break;
     case Op::submanifold: {
@@ -347,14 +327,12 @@ void compare_op(scu::Context& ctx, Op op, SparseTensor<float> in, int cout, cons
                        << p.padding[1] << " d " << p.dilation[0] << "," << p.dilation[1] << " grid "
                        << in.batch << "x" << in.height << "x" << in.width << " sites "
                        << in.num_sites());
-      const SitePass pass = SitePass((2 * variant + int(count == scu::SiteCount::device)) % 3);
-      INFO("site pass: " << site_pass_name(pass));
       scu::DeviceSparseTensor<T> out;
-      gpu_op<T>(ctx, op, din, dw.get(), with_bias ? db.get() : nullptr, cout, p, relu, out, pass);
+      gpu_op<T>(ctx, op, din, dw.get(), with_bias ? db.get() : nullptr, cout, p, relu, out);
       poison(out);
       const uint64_t two_groups_before = ctx.ws.tiled_two_group_launches;
       const uint64_t fused_before = ctx.ws.fused_gemm_calls;
-      gpu_op<T>(ctx, op, din, dw.get(), with_bias ? db.get() : nullptr, cout, p, relu, out, pass);
+      gpu_op<T>(ctx, op, din, dw.get(), with_bias ? db.get() : nullptr, cout, p, relu, out);
       check_same(scu::to_host(ctx, out), ref);
       // The paths a variant asks for ran (the host may decline them silently, right either way),
       // and none ran where the options rule it out.
@@ -379,7 +357,6 @@ void compare_op(scu::Context& ctx, Op op, SparseTensor<float> in, int cout, cons
   ctx.tiled_stages = 0;
   ctx.tiled_tap_groups = 0;
   ctx.fused_gemm_epilogue = true;
-  ctx.gathered_site_passes = true;
 }
 
 // On a non-blocking stream of its own, with programmatic_launch on (off by default): where the
@@ -600,17 +577,17 @@ TEMPLATE_TEST_CASE("sparse concat matches the CPU", "[cuda]", float, __half) {
     auto hf = ref;
     if (std::is_same<TestType, __half>::value) round_to_half(hf.features);
     // The union of sites: a mark kernel per input and the scan (no input indices given, or
-    // gathered_site_passes off), or one kernel reading every input's index (all given).
+    // concat_sites_from_indices off), or one kernel reading every input's index (all given).
     scu::DeviceSiteIndex ia, ib, ic;
     scu::build_site_index(ctx, da, ia);
     scu::build_site_index(ctx, db, ib);
     scu::build_site_index(ctx, dc, ic);
     const std::vector<const scu::DeviceSiteIndex*> indices{&ia, &ib, &ic}, none;
-    struct Pass { const char* what; bool give, gathered; };
-    for (const Pass& pass : {Pass{"no indices given", false, true}, Pass{"indices given, gathered", true, true},
+    struct Pass { const char* what; bool give, from_indices; };
+    for (const Pass& pass : {Pass{"no indices given", false, true}, Pass{"indices given, one kernel", true, true},
                              Pass{"indices given, marked", true, false}}) {
       INFO("site pass: " << pass.what);
-      ctx.gathered_site_passes = pass.gathered;
+      ctx.concat_sites_from_indices = pass.from_indices;
       scu::DeviceSparseTensor<TestType> out;
       scu::DeviceSiteIndex index;
       scu::sparse_concat_into<TestType>(ctx, {&da, &db, &dc}, out, &index, pass.give ? indices : none);
@@ -620,7 +597,7 @@ TEMPLATE_TEST_CASE("sparse concat matches the CPU", "[cuda]", float, __half) {
       check_same(scu::to_host(ctx, out), hf);
       CHECK(download_index(index) == expected_index(ref, ref.num_sites()));
     }
-    ctx.gathered_site_passes = true;
+    ctx.concat_sites_from_indices = true;
     scu::DeviceSparseTensor<TestType> out;
     CHECK_THROWS_WITH(scu::sparse_concat_into<TestType>(ctx, {&da, &db, &dc}, out, &ib, indices),
                       Catch::Contains("input_indices[1] must not be the output index"));

@@ -8,8 +8,7 @@
 // SCATTERCONV_TEST_SEED, else a random seed (printed; one stream for all the test cases, so a
 // seed replays a failure when the same test cases run). Also: back-to-back launches with
 // programmatic dependent launch, and one-shot states (the site passes' kind) of changing tile
-// counts on the same words without a memset, and Ops with their own items a thread (smaller
-// tiles). Exits 77 (skipped) where no GPU is present.
+// counts on the same words without a memset. Exits 77 (skipped) where no GPU is present.
 #define CATCH_CONFIG_RUNNER
 #include <catch2/catch.hpp>
 
@@ -537,58 +536,6 @@ TEST_CASE("one-shot states: changing tile counts back to back on the same words,
   }
   cudaGraphExecDestroy(exec);
   cudaGraphDestroy(graph);
-  cudaStreamDestroy(stream);
-}
-
-// An Op that declares its own items a thread (Op::kScanItems; sites.cuh's ReachedCells takes
-// 4): tiles of 256 x I items on one-shot states, sizes around that tile and past 32 of them,
-// back to back on the same words; the refusal names that tile.
-template <int I>
-struct ItemsOp : RecordOp {
-  static constexpr int kScanItems = I;
-};
-
-template <int I>
-void own_tile_size(cudaStream_t stream, bool pdl) {
-  constexpr int64_t tile = scd::scan_tile_of<ItemsOp<I>>();
-  static_assert(tile == int64_t(scd::kScanThreads) * I, "a tile is kScanThreads x the Op's items");
-  constexpr int kMaxTiles = 150;
-  scu::DeviceBuffer<unsigned long long> state(2 + kMaxTiles);
-  SCATTERCONV_CUDA_CHECK(cudaMemset(state.data(), 0, sizeof(unsigned long long) * (2 + kMaxTiles)));
-  std::vector<int64_t> ns = {0, 1, tile - 1, tile, tile + 1, 2 * tile + 1, 32 * tile, 33 * tile + 5,
-                             int64_t(kMaxTiles) * tile};
-  std::uniform_int_distribution<int64_t> any(1, int64_t(kMaxTiles) * tile);
-  for (int i = 0; i < 3; ++i) ns.push_back(any(rng()));
-  std::vector<std::unique_ptr<Run>> runs;
-  for (size_t i = 0; i < ns.size(); ++i) {
-    runs.push_back(std::make_unique<Run>(ns[i], kKinds[i % 3]));
-    runs.back()->prepare(stream);
-  }
-  for (auto& r : runs) {
-    const int tiles = int(std::max<int64_t>(1, scd::scan_tiles(r->n, int(tile))));
-    scd::launch_scan_apply(state.data(), tiles, r->n, ItemsOp<I>{{r->op()}}, stream, pdl,
-                           state.data() + 1 + tiles);
-  }
-  SCATTERCONV_CUDA_CHECK(cudaStreamSynchronize(stream));
-  for (auto& r : runs) r->check(std::to_string(I) + " items a thread (tiles of " + std::to_string(tile) + ")");
-  std::vector<unsigned long long> w(2 + kMaxTiles);
-  SCATTERCONV_CUDA_CHECK(cudaMemcpy(w.data(), state.data(), sizeof(unsigned long long) * w.size(),
-                                    cudaMemcpyDeviceToHost));
-  int nonzero = 0;
-  for (auto x : w) nonzero += x != 0;
-  INFO(I << " items a thread: the one-shot state after the launches");
-  CHECK(nonzero == 0);
-  CHECK_THROWS_WITH(scd::launch_scan_apply(state.data(), 1, tile + 1, ItemsOp<I>{{runs[0]->op()}}, stream),
-                    Catch::Contains("on 1 tiles of " + std::to_string(tile)));
-}
-
-TEST_CASE("an Op's own items a thread: smaller tiles, the same scan", "[scan][items]") {
-  const bool pdl = pdl_here();
-  cudaStream_t stream = nullptr;
-  SCATTERCONV_CUDA_CHECK(cudaStreamCreateWithFlags(&stream, cudaStreamNonBlocking));
-  own_tile_size<1>(stream, pdl);
-  own_tile_size<2>(stream, pdl);
-  own_tile_size<4>(stream, pdl);
   cudaStreamDestroy(stream);
 }
 

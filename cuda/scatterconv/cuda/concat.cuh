@@ -93,9 +93,9 @@ struct ConcatOptions {
 
 // input_indices: optional, one per input (each describing that input's sites); built into the
 // context's workspace where null. With every input's index given, the output sites come from
-// one kernel reading them (Context::gathered_site_passes), else from a mark kernel per input
-// and the scan. output_index, when given, receives the output's index (it must not be one of
-// input_indices).
+// one kernel reading them (Context::concat_sites_from_indices), else from a mark kernel per
+// input and the scan. output_index, when given, receives the output's index (it must not be
+// one of input_indices).
 template <class T>
 void sparse_concat_into(Context& ctx, const std::vector<const DeviceSparseTensor<T>*>& inputs,
                         DeviceSparseTensor<T>& out, DeviceSiteIndex* output_index = nullptr,
@@ -145,7 +145,7 @@ void sparse_concat_into(Context& ctx, const std::vector<const DeviceSparseTensor
   index.shape(f.batch, f.height, f.width);
   detail::begin_marks(ctx, cells);
   int64_t sites = 0;
-  if (all_indices && ctx.gathered_site_passes) {  // one kernel: the union of the inputs' indices
+  if (all_indices && ctx.concat_sites_from_indices) {  // one kernel: the union of the inputs' indices
     detail::UnionCells u{};
     u.n = int(inputs.size());
     for (size_t i = 0; i < inputs.size(); ++i) u.grid[i] = input_indices[i]->grid.data();

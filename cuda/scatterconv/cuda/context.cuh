@@ -11,6 +11,7 @@
 #include <cuda_runtime.h>
 
 #include <cstdint>
+#include <map>
 #include <memory>
 #include <vector>
 
@@ -55,8 +56,10 @@ struct DeviceSiteIndex {
 
 namespace detail {
 struct Workspace {
-  DeviceBuffer<int32_t> mask;           // the 0/1 site mask of a grid, and the site scan's state
+  DeviceBuffer<int32_t> mask;           // the 0/1 site mask of a grid (marked site passes)
   bool mask_clean = false;              // mask known to be all zero (sites.cuh, begin_marks)
+  // The site passes' scan states, one per tile count (sites.cuh, site_scan_state)
+  std::map<int, DeviceBuffer<unsigned long long>> site_scan_states;
   DeviceBuffer<unsigned char> scan_tmp; // CUB's scan scratch
   DeviceBuffer<float> products;         // gemm_scatter: N x (taps x Cout) products
   DeviceBuffer<float> accum;            // gemm_scatter: fp32 accumulator of the scatter;
@@ -157,13 +160,11 @@ class Context {
   // measured on an H100 (docs/cuda.md, run 8), the capped fp16 backbone took 680 us with it
   // against 654 us without, fp32 1,719 against 1,717.
   bool programmatic_launch = false;
-  // Output sites of sparse / transposed convs and concats found by one kernel that reads the
-  // input's site index from each output cell (sites.cuh: ReachedCells, UnionCells), where that
-  // index is at hand: a conv given ConvOptions::input_index or whose path builds one (tiled,
-  // gather_gemm), a concat given every input's index. false, or where no index is at hand:
-  // a mark kernel per input scatters into a mask, then the scan reads it (one launch more per
-  // input). The same sites in the same order either way.
-  bool gathered_site_passes = true;
+  // sparse_concat with every input's site index given: its output sites found by one kernel
+  // that reads those indices at each cell (sites.cuh, UnionCells). false, or an index
+  // missing: a mark kernel per input scatters into a mask, then the scan reads it. The same
+  // sites in the same order either way.
+  bool concat_sites_from_indices = true;
   bool programmatic() const { return programmatic_launch && programmatic_supported_; }
   bool programmatic_launch_supported() const { return programmatic_supported_; }
 

@@ -210,12 +210,7 @@ void sparse_like_conv(Context& ctx, const char* op, const DeviceSparseTensor<T>&
   const Path path = choose_path<T>(ctx, g, in.channels, cout, false);
   const DeviceSiteIndex* in_index =
       path == Path::tiled || path == Path::gather_gemm ? &input_index_for(ctx, in, opt, op) : nullptr;
-  // The site pass reads an input index where one is at hand (the paths' own, or the caller's);
-  // it builds none of its own, which would cost more launches than the marks it saves.
-  const DeviceSiteIndex* pass_index =
-      in_index ? in_index : opt.input_index ? &input_index_for(ctx, in, opt, op) : nullptr;
-  const int64_t sites =
-      reached_sites(ctx, in, g, out, out_index, pass_index, opt.overflow, opt.needed_sites);
+  const int64_t sites = reached_sites(ctx, in, g, out, out_index, opt.overflow, opt.needed_sites);
   check_fits(op, sites, out.capacity, opt.max_output_sites, opt.overflow);
   conv_products(ctx, in, weight, bias, cout, g, out_index, in_index, path, out, opt.relu, false);
 }

@@ -11,12 +11,11 @@
 // in -1 .. 1 (their sums lie within -n .. n); for larger values the caller's bound is the
 // contract: the host never sees the values.
 //
-// One launch, one block a tile of kScanThreads x Items items (Items: Op::kScanItems where the Op
-// declares it, else kScanItems; an Op whose value() is dear takes fewer a thread, so that more
-// blocks share the work): a block scans its tile (BlockScan), publishes the tile's sum, learns
-// the sum of all tiles before it from their published sums (decoupled look-back), and applies
-// the epilogue at once. A frame of small passes pays launches, not bandwidth: this is one
-// kernel where a CUB scan and the kernels around it were three or four.
+// One launch, one block a tile of kScanTile items: a block scans its tile (BlockScan over
+// kScanItems items a thread), publishes the tile's sum, learns the sum of all tiles before it
+// from their published sums (decoupled look-back), and applies the epilogue at once. A frame of
+// small passes pays launches, not bandwidth: this is one kernel where a CUB scan and the
+// kernels around it were three or four.
 //
 // State (ScanBuffer, or any 8-byte-aligned words the caller zeroes): word 0 a ticket counter,
 // word 1 + t the status word of tile t. A block takes its tile from the ticket (atomicAdd), not
@@ -39,10 +38,12 @@
 // enter_dependent_grid(): by then every earlier grid in the stream has completed (each waited
 // on its own predecessor before releasing the next), the previous launch on the state included.
 //
-// One-shot states (launch_scan_apply with a `done` word; the site passes, sites.cuh, whose tile
-// count changes from pass to pass): the launch starts from a zeroed state (ticket and status
-// words, epoch 0), and the last block to finish zeroes them again, and `done`, so that the next
-// launch on the same words, of any tile count that fits them, needs no memset. Each block adds
+// One-shot states (launch_scan_apply with a `done` word, for launches of changing tile counts on
+// one set of words; the site passes used them until they took one epoch state per tile count,
+// sites.cuh, the clearing costing about 1 us a launch): the launch starts from a zeroed state
+// (ticket and status words, epoch 0), and the last block to finish zeroes them again, and
+// `done`, so that the next launch on the same words, of any tile count that fits them, needs
+// no memset. Each block adds
 // 1 to `done` after its last access to the state (fenced); the one that brings it to `tiles`
 // knows every other block is finished with it.
 #pragma once
@@ -64,21 +65,7 @@ namespace scatterconv::cuda::detail {
 
 constexpr int kScanThreads = 256, kScanItems = 8, kScanTile = kScanThreads * kScanItems;
 
-// Items a thread for Op: Op::kScanItems where it declares one, else kScanItems.
-template <class Op, class = void>
-struct ScanItemsOf {
-  static constexpr int value = kScanItems;
-};
-template <class Op>
-struct ScanItemsOf<Op, std::void_t<decltype(Op::kScanItems)>> {
-  static constexpr int value = Op::kScanItems;
-};
-template <class Op>
-constexpr int scan_tile_of() {
-  return kScanThreads * ScanItemsOf<Op>::value;
-}
-
-inline int64_t scan_tiles(int64_t n, int tile = kScanTile) { return (n + tile - 1) / tile; }
+inline int64_t scan_tiles(int64_t n) { return (n + kScanTile - 1) / kScanTile; }
 
 // Status word: epoch << 34 | flag << 32 | value. Flag 1: value is the tile's sum; 2: the sum of
 // tiles 0..t (an inclusive prefix); 0: not published (what a zeroed word reads as).
@@ -127,17 +114,16 @@ __device__ inline int32_t scan_look_back(unsigned long long* status, int tile, u
 }
 
 // One tile of scan_apply_kernel: scan, look back, epilogue.
-template <int Items, class Op, class Storage>
+template <class Op, class Storage>
 __device__ inline void scan_tile(const Op& op, int64_t n, unsigned long long* status, int tile,
                                  unsigned epoch, int64_t last, int last_tile, Storage& scan_storage,
                                  int32_t& s_prefix) {
   using BlockScan = cub::BlockScan<int32_t, kScanThreads>;
-  constexpr int Tile = kScanThreads * Items;
-  const int64_t first = int64_t(tile) * Tile + int64_t(threadIdx.x) * Items;
-  int32_t v[Items];
+  const int64_t first = int64_t(tile) * kScanTile + int64_t(threadIdx.x) * kScanItems;
+  int32_t v[kScanItems];
   int32_t sum = 0;
 #pragma unroll
-  for (int i = 0; i < Items; ++i) {
+  for (int i = 0; i < kScanItems; ++i) {
     v[i] = first + i < n ? op.value(first + i) : 0;
     sum += v[i];
   }
@@ -150,16 +136,16 @@ __device__ inline void scan_tile(const Op& op, int64_t n, unsigned long long* st
   __syncthreads();
   int32_t x = s_prefix + before;
 #pragma unroll
-  for (int i = 0; i < Items; ++i) {
+  for (int i = 0; i < kScanItems; ++i) {
     if (first + i >= n) break;
     op.apply(first + i, x, v[i]);
     x += v[i];
   }
   // The last item's thread: x is the sum of every item up to and including it, i.e. of all.
-  if (tile == last_tile && int(threadIdx.x) == int((last % Tile) / Items)) op.finish(x);
+  if (tile == last_tile && int(threadIdx.x) == int((last % kScanTile) / kScanItems)) op.finish(x);
 }
 
-// Launch with exactly `tiles` blocks of kScanThreads threads, tiles x scan_tile_of<Op>() >= n, and the
+// Launch with exactly `tiles` blocks of kScanThreads threads, tiles x kScanTile >= n, and the
 // same `tiles` in every launch on `state` (see the top of the file); done: null, or the word
 // of a one-shot state (zeroed state at the launch, zeroed again by its last block).
 template <class Op>
@@ -167,7 +153,6 @@ __global__ void __launch_bounds__(kScanThreads)
     scan_apply_kernel(Op op, int64_t n, unsigned long long* state, int tiles,
                       unsigned long long* done) {
   using BlockScan = cub::BlockScan<int32_t, kScanThreads>;
-  constexpr int Items = ScanItemsOf<Op>::value, Tile = kScanThreads * Items;
   __shared__ typename BlockScan::TempStorage scan_storage;
   __shared__ unsigned long long s_ticket;
   __shared__ int32_t s_prefix;
@@ -179,12 +164,12 @@ __global__ void __launch_bounds__(kScanThreads)
   const unsigned epoch = unsigned(ticket / unsigned(tiles)) & kScanEpochMask;
   unsigned long long* const status = state + 1;
   const int64_t last = n > 0 ? n - 1 : 0;  // the item whose thread calls finish
-  const int last_tile = int(last / Tile);
+  const int last_tile = int(last / kScanTile);
   // A tile past the items: its word gets this epoch (the wrap argument); no tile reads it.
   if (tile > last_tile) {
     if (threadIdx.x == 0) atomicExch(status + tile, scan_status_word(epoch, kScanAggregate, 0));
   } else {
-    scan_tile<Items>(op, n, status, tile, epoch, last, last_tile, scan_storage, s_prefix);
+    scan_tile(op, n, status, tile, epoch, last, last_tile, scan_storage, s_prefix);
   }
   if (done) {  // a one-shot state: the last block out zeroes it for the next launch
     __shared__ bool s_last;
@@ -222,11 +207,10 @@ void launch_scan_apply(unsigned long long* state, int tiles, int64_t n, const Op
     throw std::invalid_argument("scatterconv::cuda::scan_apply: n = " + std::to_string(n) +
                                 " items: the int32 prefix sums hold at most INT32_MAX = " +
                                 std::to_string(INT32_MAX));
-  constexpr int tile = scan_tile_of<Op>();
-  if (tiles < 1 || n < 0 || n > int64_t(tiles) * tile)
+  if (tiles < 1 || n < 0 || n > int64_t(tiles) * kScanTile)
     throw std::invalid_argument("scatterconv::cuda::scan_apply: n = " + std::to_string(n) +
                                 " items on " + std::to_string(tiles) + " tiles of " +
-                                std::to_string(tile));
+                                std::to_string(kScanTile));
   launch_kernel(programmatic, scan_apply_kernel<Op>, unsigned(tiles), kScanThreads, 0, stream,
                 "scan_apply_kernel", op, n, state, tiles, done);
 }
@@ -288,9 +272,6 @@ class ScanBuffer {
 template <class Op>
 void scan_apply(ScanBuffer& buf, int64_t n, const Op& op, cudaStream_t stream,
                 bool programmatic = false) {
-  static_assert(scan_tile_of<Op>() == kScanTile,
-                "scan_apply: a ScanBuffer's tiles hold kScanTile items (launch_scan_apply takes "
-                "other tile sizes on a caller's state)");
   if (buf.tiles() == 0)
     throw std::invalid_argument(
         "scatterconv::cuda::scan_apply: the ScanBuffer has no tiles (reserve it first)");

@@ -8,12 +8,14 @@
 // all tiles before it from their published sums and prefixes, and compacts its tile at once
 // (CompactSitesOp is the epilogue). (It was CUB's DeviceScan, an init and a scan kernel, and
 // then a compaction kernel: three launches a pass, each a few microseconds of a frame whose
-// passes are all small.) Which cells are sites comes either from a 0/1 mask that a mark kernel
-// wrote from the input's sites (one thread per site and tap), or, where the input's site index
-// is at hand, from the scan itself reading that index from each output cell (one kernel
-// instead of two, and for a concat of k inputs one instead of k + 1; Context::
-// gathered_site_passes). Nothing allocates or synchronises the stream, so a pass can be
-// captured into a CUDA graph.
+// passes are all small.) Which cells are sites comes from a 0/1 mask that a mark kernel wrote
+// from the input's sites (one thread per site and tap), or, for a concat whose inputs' site
+// indices are given, from the scan itself reading those indices at each cell (one kernel
+// instead of one mark kernel per input and the scan; Context::concat_sites_from_indices). (The
+// same gathering for a conv's output sites, each cell reading its band of the input's index,
+// was slower than marking at the detector's densities, a few percent of the cells: docs/cuda.md
+// run 10.)
+// Nothing allocates or synchronises the stream, so a pass can be captured into a CUDA graph.
 #pragma once
 
 #include <algorithm>
@@ -79,61 +81,6 @@ struct MarkedCells {
   }
 };
 
-// ReachedCells: output cell k of a sparse / transposed conv is a site when some tap reads an
-// active input cell. This is mark_reached_kernel's rule seen from the output, through the
-// input's site index: per axis, the band of input positions that can reach output o
-// (TapGeometry::input_rows_reaching) and, of those, the ones a tap really takes there (for a
-// fixed tap the map is injective, so "input i reaches o through tap m" is "o reads i through m").
-// It is one kernel where marking is two, and no mask is written, so nothing is cleared. A cell
-// costs one load per (row, column) of its band: 9 for a 3x3 conv, 1 for a transposed kernel ==
-// stride; so 4 cells a thread, twice the blocks of the mask's 8.
-struct ReachedCells {
-  static constexpr int kScanItems = 4;
-  const int32_t* in_index;  // the input's site grid, batch x in_height x in_width
-  int in_height, in_width;
-  TapGeometry g;  // the conv's own (input -> output), g.out_height x g.out_width the output grid
-
-  // Whether input position i of one axis feeds output position o through a tap of that axis:
-  // o = (i + p - m d) / s exactly (forward) or o = i s - p + m d (transposed), some 0 <= m < k.
-  __device__ static bool feeds(int i, int o, int k, int s, int p, int d, bool forward) {
-    const int md = forward ? i + p - o * s : o + p - i * s;
-    if (md < 0) return false;
-    if (d == 1) return md < k;
-    return md % d == 0 && md / d < k;
-  }
-
-  __device__ int32_t operator()(int64_t k) const {
-    // k < cells <= INT_MAX (check_cells): int arithmetic.
-    const int plane = g.out_height * g.out_width;
-    const int b = int(k) / plane, yx = int(k) - b * plane;
-    const int oy = yx / g.out_width, ox = yx - oy * g.out_width;
-    const bool fwd = g.direction == ConvDirection::forward;
-    int y_lo, y_hi, x_lo, x_hi;
-    g.input_rows_reaching(oy, oy, y_lo, y_hi);
-    TapGeometry gx = g;  // the same band along x: the formula with x's kernel, stride, pad, dilation
-    gx.kernel_h = g.kernel_w;
-    gx.stride_y = g.stride_x;
-    gx.pad_y = g.pad_x;
-    gx.dil_y = g.dil_x;
-    gx.input_rows_reaching(ox, ox, x_lo, x_hi);
-    y_lo = y_lo > 0 ? y_lo : 0;
-    x_lo = x_lo > 0 ? x_lo : 0;
-    y_hi = y_hi < in_height - 1 ? y_hi : in_height - 1;
-    x_hi = x_hi < in_width - 1 ? x_hi : in_width - 1;
-    const int32_t* base = in_index + int64_t(b) * in_height * in_width;
-    int32_t hit = 0;
-    for (int iy = y_lo; iy <= y_hi; ++iy) {
-      if (!feeds(iy, oy, g.kernel_h, g.stride_y, g.pad_y, g.dil_y, fwd)) continue;
-      const int32_t* row = base + int64_t(iy) * in_width;
-      for (int ix = x_lo; ix <= x_hi; ++ix)
-        if (feeds(ix, ox, g.kernel_w, g.stride_x, g.pad_x, g.dil_x, fwd))
-          hit |= int32_t(__ldg(row + ix) >= 0);
-    }
-    return hit;
-  }
-  __device__ void consumed(int64_t, int32_t) const {}
-};
-
 // UnionCells: cell k is a site of the union of up to kMaxUnion site grids of one shape (the
 // concat's output: its inputs' sites). One kernel, with the inputs' indices, where marking is a
 // mark kernel per input and the scan.
@@ -155,15 +102,12 @@ struct UnionCells {
 // the first `capacity` sites (raster order) fit the output: the others get -1 in the index and
 // no coords, the count is clamped to the capacity and *overflow is set, so that no later kernel
 // indexes past the output's buffers and the caller learns the output is incomplete. total
-// (optional) receives the unclamped count. The scan's one-shot state (ticket, tile status
-// words, done; scan.cuh) follows the mask in one zeroed buffer (begin_marks), which every pass
-// leaves zeroed again: MarkedCells clears each mask entry after reading it, the other cells
-// write no mask, and the scan's last block clears its state. So the next pass, of any grid
-// size, needs no memset.
+// (optional) receives the unclamped count. The mask (begin_marks) is left zeroed by every pass
+// (MarkedCells clears each entry after reading it; the other cells write none), and the scan's
+// state is the context's state for the pass's tile count (site_scan_state: epochs, no
+// clearing). So the next pass, of any grid size, needs no memset.
 template <class Cells>
 struct CompactSitesOp {
-  // Cells a thread: Cells::kScanItems where it declares one (scan.cuh's ScanItemsOf).
-  static constexpr int kScanItems = ScanItemsOf<Cells>::value;
   Cells cells;
   int32_t* index;
   int64_t plane;  // height x width
@@ -192,9 +136,6 @@ struct CompactSitesOp {
     if (overflow && n > capacity) *overflow = 1;
   }
 };
-
-// The smallest tile of any CompactSitesOp (ReachedCells'): the one-shot state holds its count.
-constexpr int kSiteMinTile = kScanThreads * ReachedCells::kScanItems;
 
 // Most outputs one input site can reach along one axis (an upper bound used for capacities).
 inline int64_t axis_reach(int k, int s, int d, ConvDirection dir) {
@@ -291,35 +232,45 @@ namespace detail {
 
 // Output-site passes. Marked: begin_marks readies the mask of an output grid, mark_reached
 // marks what an input's sites reach through g, finish_marks scans and compacts into index,
-// out.coords and out.count. Gathered (Context::gathered_site_passes, where the input's site
-// index is at hand): begin_marks, then gather_sites, whose one kernel reads the input's index
-// from each output cell (ReachedCells, UnionCells) and compacts. Either way at most
+// out.coords and out.count. A concat's union, where every input's index is given
+// (Context::concat_sites_from_indices): begin_marks, then compact_sites with UnionCells, one
+// kernel that reads the inputs' indices from each output cell and compacts. Either way at most
 // out.capacity sites (see CompactSitesOp; overflow and total are optional device ints). With
 // SiteCount::host the unclamped count is copied back (one synchronisation): out.num_sites and
 // index.num_sites get it clamped to the capacity and it is returned. With SiteCount::device
 // both are -1 and so is the return value.
-// The mask's buffer also holds the scan's one-shot state (scan.cuh: a ticket, the tile status
-// words and the done word, after the mask, 8-byte aligned). It is all zero between passes: a
-// pass's scan leaves it so (CompactSitesOp, scan.cuh). So begin_marks clears it only where the
-// host cannot vouch for that: a buffer just grown, or a pass that marked and did not finish
-// (ws.mask_clean false); the frames of a graph or of steady eager calls get no memset.
-inline size_t mask_ints(int64_t cells) {
-  return size_t(cells + 1) / 2 * 2 + 2 * (2 + size_t(scan_tiles(cells, kSiteMinTile)));
-}
-inline unsigned long long* scan_state(Context& ctx, int64_t cells) {
-  return reinterpret_cast<unsigned long long*>(ctx.ws.mask.data() + size_t(cells + 1) / 2 * 2);
-}
-
+// The mask (marked passes) is all zero between passes: a marked pass's scan leaves it so
+// (MarkedCells). So begin_marks clears it only where the host cannot vouch for that: a buffer
+// just grown, or a pass that marked and did not finish (ws.mask_clean false); the frames of a
+// graph or of steady eager calls get no memset.
 inline void begin_marks(Context& ctx, int64_t cells) {
-  const size_t ints = mask_ints(cells);
-  if (ints > ctx.ws.mask.capacity()) {  // a new buffer (reserve frees the old one)
-    ctx.ws.mask.reserve(ints);
+  if (size_t(cells) > ctx.ws.mask.capacity()) {  // a new buffer (reserve frees the old one)
+    ctx.ws.mask.reserve(size_t(cells));
     ctx.ws.mask_clean = false;
   }
   if (!ctx.ws.mask_clean)
     SCATTERCONV_CUDA_CHECK(cudaMemsetAsync(ctx.ws.mask.data(), 0,
                                            sizeof(int32_t) * ctx.ws.mask.capacity(), ctx.stream()));
   ctx.ws.mask_clean = false;  // until this pass's scan is enqueued (compact_sites)
+}
+
+// The scan state (scan.cuh: a ticket and `tiles` status words) of the context's site passes of
+// `tiles` tiles. One per tile count: every launch on a state runs its tile count, so passes of
+// one count follow each other through the state's epochs, with nothing to clear at the end of
+// a pass or before the next (a one-shot state's done word and its last block's clearing cost
+// about 1 us a pass inside a graph: docs/cuda.md run 10). Made, and zeroed on the stream, by a
+// tile count's first pass, so an eager first call of a shape sizes it before any capture (as
+// for every buffer of the context).
+inline unsigned long long* site_scan_state(Context& ctx, int tiles) {
+  auto& states = ctx.ws.site_scan_states;
+  auto it = states.find(tiles);
+  if (it == states.end()) {
+    it = states.emplace(tiles, DeviceBuffer<unsigned long long>(size_t(tiles) + 1)).first;
+    SCATTERCONV_CUDA_CHECK(cudaMemsetAsync(it->second.data(), 0,
+                                           sizeof(unsigned long long) * (size_t(tiles) + 1),
+                                           ctx.stream()));
+  }
+  return it->second.data();
 }
 
 template <class T>
@@ -344,11 +295,10 @@ int64_t compact_sites(Context& ctx, const Cells& cells, DeviceSiteIndex& index,
                                    index.width,    out.capacity,
                                    out.coords.data(), out.count.data(),
                                    total,          overflow};
-    unsigned long long* state = scan_state(ctx, n);
-    const int tiles = int(scan_tiles(n, scan_tile_of<CompactSitesOp<Cells>>()));
-    launch_scan_apply(state, tiles, n, op, ctx.stream(), ctx.programmatic(), state + 1 + tiles);
+    const int tiles = int(scan_tiles(n));
+    launch_scan_apply(site_scan_state(ctx, tiles), tiles, n, op, ctx.stream(), ctx.programmatic());
   }
-  ctx.ws.mask_clean = true;  // the scan (or, with no cells, nothing) leaves mask and state zero
+  ctx.ws.mask_clean = true;  // the scan (or, with no cells, nothing) leaves the mask zero
   const int64_t count = host ? read_count(ctx, total) : -1;
   out.num_sites = host ? std::min(count, out.capacity) : -1;
   index.num_sites = out.num_sites;
@@ -362,20 +312,13 @@ int64_t finish_marks(Context& ctx, DeviceSiteIndex& index, DeviceSparseTensor<U>
 }
 
 // The output sites of a sparse / transposed convolution; out must already be shaped with its
-// capacity (the bound, or less with ConvOptions::max_output_sites). in_index: the input's site
-// index, or null; with one (and ctx.gathered_site_passes) one gathering kernel, else the mark
-// kernel and the scan. The same sites in the same order either way. Returns compact_sites'.
+// capacity (the bound, or less with ConvOptions::max_output_sites). Returns compact_sites'.
 template <class T, class U>
 int64_t reached_sites(Context& ctx, const DeviceSparseTensor<T>& in, const TapGeometry& g,
                       DeviceSparseTensor<U>& out, DeviceSiteIndex& index,
-                      const DeviceSiteIndex* in_index = nullptr, int32_t* overflow = nullptr,
-                      int32_t* total = nullptr) {
+                      int32_t* overflow = nullptr, int32_t* total = nullptr) {
   index.shape(in.batch, g.out_height, g.out_width);
   begin_marks(ctx, index.cells());
-  if (in_index && ctx.gathered_site_passes) {
-    const ReachedCells cells{in_index->grid.data(), in.height, in.width, g};
-    return compact_sites(ctx, cells, index, out, overflow, total);
-  }
   mark_reached(ctx, in, g);
   return finish_marks(ctx, index, out, overflow, total);
 }

@@ -2,9 +2,9 @@
 // the network (PFN .. head + candidate selection; a CUDA graph replay, or eager launches), the
 // candidate download, and the CPU's decode + NMS; fp32 and fp16; the sparse backbone against
 // the same weights run densely; the split head against the whole head; overlapped upsamples
-// against one stream; gathered site passes against marked ones; the graph with speculative
-// site capacities against the graph at the bounds; the in-graph pillarizer against
-// PillarizerCuda (docs/network.md, "Measured").
+// against one stream; the concat's sites from the upsamples' indices against marked ones; the
+// graph with speculative site capacities against the graph at the bounds; the in-graph
+// pillarizer against PillarizerCuda (docs/network.md, "Measured").
 // Frames: by default 8 Avia-like frames of the synthetic ray-cast scene of
 // examples/common/synthetic_sites.hpp (--points returns each), replayed in turn; with --las
 // the 100 ms frames with points of a LAS file (the CPU benchmark's reader, las_frames.hpp),
@@ -171,7 +171,7 @@ int main(int argc, char** argv) {
       bool overlap = false;    // CudaNetworkOptions::overlap_upsamples
       ConvAlgo algo = ConvAlgo::automatic;  // CudaNetworkOptions::conv_algo
       bool pdl = false;                     // CudaNetworkOptions::programmatic_launch
-      bool gathered = true;                 // CudaNetworkOptions::gathered_site_passes
+      bool concat_from_indices = true;      // CudaNetworkOptions::concat_sites_from_indices
     };
     const auto sparse = BackboneMode::sparse, dense = BackboneMode::dense;
     const auto in_graph = PillarizerMode::in_graph, thrust = PillarizerMode::thrust;
@@ -182,12 +182,12 @@ int main(int argc, char** argv) {
                            ConvAlgo::tiled},
                           {"sparse graph, PDL", Precision::fp16, sparse, true, in_graph, true, true, false,
                            ConvAlgo::automatic, true},
-                          {"sparse graph, marked site passes", Precision::fp16, sparse, true, in_graph, true, true,
+                          {"sparse graph, marked concat sites", Precision::fp16, sparse, true, in_graph, true, true,
                            false, ConvAlgo::automatic, false, false},
                           {"sparse graph, bound capacities", Precision::fp16, sparse, true, in_graph, false},
                           {"sparse graph, thrust pillarizer", Precision::fp16, sparse, true, thrust, true},
                           {"sparse eager", Precision::fp16, sparse, false, in_graph, true},
-                          {"sparse eager, marked site passes", Precision::fp16, sparse, false, in_graph, true, true,
+                          {"sparse eager, marked concat sites", Precision::fp16, sparse, false, in_graph, true, true,
                            false, ConvAlgo::automatic, false, false},
                           {"dense graph", Precision::fp16, dense, true, in_graph, true},
                           {"sparse graph", Precision::fp32, sparse, true, in_graph, true},
@@ -195,7 +195,7 @@ int main(int argc, char** argv) {
                           {"sparse graph, overlapped upsamples", Precision::fp32, sparse, true, in_graph, true, true, true},
                           {"sparse graph, PDL", Precision::fp32, sparse, true, in_graph, true, true, false,
                            ConvAlgo::automatic, true},
-                          {"sparse graph, marked site passes", Precision::fp32, sparse, true, in_graph, true, true,
+                          {"sparse graph, marked concat sites", Precision::fp32, sparse, true, in_graph, true, true,
                            false, ConvAlgo::automatic, false, false},
                           {"sparse graph, bound capacities", Precision::fp32, sparse, true, in_graph, false},
                           {"sparse eager", Precision::fp32, sparse, false, in_graph, true},
@@ -219,7 +219,7 @@ int main(int argc, char** argv) {
       o.overlap_upsamples = m.overlap;
       o.conv_algo = m.algo;
       o.programmatic_launch = m.pdl;
-      o.gathered_site_passes = m.gathered;
+      o.concat_sites_from_indices = m.concat_from_indices;
       CudaNetwork gpu(cpu.layers(), cpu.config().pillars, o);
       device = gpu.device_name();
       HeadOutput head;
@@ -286,7 +286,7 @@ int main(int argc, char** argv) {
       r["split_head"] = m.split_head;
       r["overlap_upsamples"] = m.overlap;
       r["programmatic_launch"] = m.pdl;
-      r["gathered_site_passes"] = m.gathered;
+      r["concat_sites_from_indices"] = m.concat_from_indices;
       r["site_capacities"] = gpu.site_capacities();
       r["pillarizer"] = m.pillarizer == PillarizerMode::in_graph ? "in_graph" : "thrust";
       const auto put = [&](const char* k, const Stats& s) {

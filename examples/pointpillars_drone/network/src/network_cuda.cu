@@ -462,7 +462,7 @@ class NetworkGpu final : public NetworkGpuBase {
       ctx_ = std::make_unique<scu::Context>(stream_);
       ctx_->algo = to_algo(opt_.conv_algo);
       ctx_->programmatic_launch = opt_.programmatic_launch;
-      ctx_->gathered_site_passes = opt_.gathered_site_passes;
+      ctx_->concat_sites_from_indices = opt_.concat_sites_from_indices;
       for (auto& ev : ev_) SCATTERCONV_CUDA_CHECK(cudaEventCreate(&ev));
       SCATTERCONV_CUDA_CHECK(cudaEventCreate(&ev_mid_));
       if (overlap()) {  // the upsamples' stream, its own cuBLAS handle and workspace
@@ -470,7 +470,7 @@ class NetworkGpu final : public NetworkGpuBase {
         side_ctx_ = std::make_unique<scu::Context>(side_stream_);
         side_ctx_->algo = ctx_->algo;
         side_ctx_->programmatic_launch = opt_.programmatic_launch;
-        side_ctx_->gathered_site_passes = opt_.gathered_site_passes;
+        side_ctx_->concat_sites_from_indices = opt_.concat_sites_from_indices;
         for (auto& ev : ev_fork_) SCATTERCONV_CUDA_CHECK(cudaEventCreateWithFlags(&ev, cudaEventDisableTiming));
         SCATTERCONV_CUDA_CHECK(cudaEventCreateWithFlags(&ev_join_, cudaEventDisableTiming));
         block_out_.resize(L_.blocks.size());

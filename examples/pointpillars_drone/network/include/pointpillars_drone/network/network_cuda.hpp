@@ -89,11 +89,11 @@ struct CudaNetworkOptions {
   // (docs/network.md, run 6) the fp16 frame took 0.546 ms with it against 0.518 ms without
   // (fp32: 1.091 against 1.108 ms, 1.5% faster with it).
   bool programmatic_launch = false;
-  // Sparse backbone: the site passes of the sparse convs, upsamples and concat as one kernel
-  // each that reads the input's site index (cuda::Context::gathered_site_passes, the
-  // library's default); false: a mark kernel per input, then the scan (nine launches more a
-  // frame). The same sites either way, so the same outputs.
-  bool gathered_site_passes = true;
+  // Sparse backbone: the concat's output sites found by one kernel reading the upsamples' site
+  // indices (cuda::Context::concat_sites_from_indices, the library's default); false: a mark
+  // kernel per upsample, then the scan (three launches more a frame). The same sites either
+  // way, so the same outputs.
+  bool concat_sites_from_indices = true;
   int device = 0;  // CUDA device ordinal
 };
 
