@@ -343,9 +343,14 @@ struct AdmitOp {
 
 // Numbering, one scan_apply over the grid: a cell is flagged iff occupied and admitted; the
 // exclusive scan is its pillar id (raster order), kept in pillar_of_cell with its coords; the
-// other cells get -1; finish: the pillar count (the network's input count).
+// other cells get -1; finish: the pillar count (the network's input count). pillar_of_cell is
+// then the site index of the network's input (its row of each cell, -1 elsewhere: the first
+// sparse conv reads it instead of building one). Each occupied cell's first is set back to
+// kNoPoint once read (nothing after the numbering reads first), so first is all kNoPoint at
+// the end of every frame and needs no memset at the start of the next (set once, in
+// reserve_points).
 struct NumberOp {
-  const int32_t* first;
+  int32_t* first;
   const int32_t* admitted;
   int nx;
   int32_t* pillar_of_cell;
@@ -354,6 +359,7 @@ struct NumberOp {
   int32_t* stats;
   __device__ int32_t value(int64_t c) const { return first[c] != kNoPoint && admitted[c]; }
   __device__ void apply(int64_t c, int32_t p, int32_t is_pillar) const {
+    if (first[c] != kNoPoint) first[c] = kNoPoint;  // read by value(c) in this thread only, before
     if (is_pillar) {
       pillar_of_cell[c] = p;
       coords[2 * p] = int32_t(c / nx);
@@ -986,6 +992,7 @@ class NetworkGpu final : public NetworkGpuBase {
     // the end the graph is a chain of kernels (with PDL, launch.cuh, each launched while the one
     // before runs). The pillarizer / network split is timed in eager mode only: in a graph
     // the event node would break that chain, and its times were refused anyway (fill_times).
+    pillarized_on_device_ = with_pillarizer;
     const auto body = [&] {
       SCATTERCONV_CUDA_CHECK(cudaMemsetAsync(frame_counts_.data() + kOverflow, 0, sizeof(int32_t), s));
       if (with_pillarizer) {
@@ -1043,8 +1050,10 @@ class NetworkGpu final : public NetworkGpuBase {
     keys_.reserve(c);
     sorted_keys_.reserve(c);
     first_.reserve(cells);
+    // kNoPoint everywhere, once: every frame's numbering leaves it so again (NumberOp).
+    SCATTERCONV_CUDA_CHECK(cudaMemsetAsync(first_.data(), 0x7f, sizeof(int32_t) * cells, stream_));
     admitted_.reserve(cells);
-    pillar_of_cell_.reserve(cells);
+    pillar_index_.shape(1, geometry_.ny, geometry_.nx);
     pcounts_.reserve(pillars + kStatCount);  // the kept counts, then the stats: one memset
     run_start_.reserve(pillars);
     n_host_.reserve(1);
@@ -1081,7 +1090,6 @@ class NetworkGpu final : public NetworkGpuBase {
     int32_t* const stats = pcount + max_pillars;
     size_t tmp = pz_tmp_.capacity();
     const bool pdl = ctx_->programmatic();
-    SCATTERCONV_CUDA_CHECK(cudaMemsetAsync(first_.data(), 0x7f, sizeof(int32_t) * size_t(cells), s));  // kNoPoint
     SCATTERCONV_CUDA_CHECK(cudaMemsetAsync(pcount, 0, sizeof(int32_t) * size_t(max_pillars + kStatCount), s));
     scu::detail::launch_kernel(pdl, points_cells_kernel, blocks_for(cap), kThreads, 0, s, "points_cells_kernel",
                                dev_points_.data(), n_dev_.data(), cap, geometry_, cell_of_.data(), first_.data(),
@@ -1089,11 +1097,11 @@ class NetworkGpu final : public NetworkGpuBase {
     scu::detail::scan_apply(admit_scan_, cap,
                             AdmitOp{cell_of_.data(), first_.data(), max_pillars, admitted_.data(), stats}, s, pdl);
     scu::detail::scan_apply(number_scan_, cells,
-                            NumberOp{first_.data(), admitted_.data(), geometry_.nx, pillar_of_cell_.data(),
+                            NumberOp{first_.data(), admitted_.data(), geometry_.nx, pillar_index_.grid.data(),
                                      pil_coords_.data(), pillar_count_dev(), stats},
                             s, pdl);
     scu::detail::launch_kernel(pdl, point_keys_kernel, blocks_for(cap), kThreads, 0, s, "point_keys_kernel",
-                               cell_of_.data(), pillar_of_cell_.data(), cap, max_pillars, keys_.data(), stats);
+                               cell_of_.data(), pillar_index_.grid.data(), cap, max_pillars, keys_.data(), stats);
     SCATTERCONV_CUDA_CHECK(cub::DeviceRadixSort::SortPairs(pz_tmp_.data(), tmp, keys_.data(), sorted_keys_.data(),
                                                           iota_.data(), sorted_index_.data(), int(cap), 0, key_bits(),
                                                           s));
@@ -1181,7 +1189,9 @@ class NetworkGpu final : public NetworkGpuBase {
           scu::ConvOptions o;
           o.relu = l.desc->relu;
           if (l.desc->kind == LayerKind::sparse_conv) {
-            o.input_index = b > 0 ? &block_index_[b - 1] : nullptr;
+            // Block 1's input is the pillars: the in-graph pillarizer's index of them, else
+            // (pillars from the host or the Thrust pillarizer) the library builds one.
+            o.input_index = b > 0 ? &block_index_[b - 1] : pillarized_on_device_ ? &pillar_index_ : nullptr;
             o.output_index = &block_index_[b];
             site_options(o, site);
             scu::sparse_conv2d_into(ctx, *in, l.w.data(), l.b.data(), l.desc->out_channels, l.desc->params, out, o);
@@ -1399,8 +1409,12 @@ class NetworkGpu final : public NetworkGpuBase {
   int64_t point_capacity_ = 0;
   cudaGraphExec_t graph_points_ = nullptr;  // pillarizer + network (detect); graph_exec_: network (run)
   scu::PinnedBuffer<int32_t> n_host_, pstats_host_;
-  scu::DeviceBuffer<int32_t> n_dev_, cell_of_, first_, admitted_, pillar_of_cell_, sorted_index_, iota_, rank_,
-      pcounts_, run_start_;  // pcounts_: max_pillars kept counts, then the kStatCount stats
+  scu::DeviceBuffer<int32_t> n_dev_, cell_of_, first_, admitted_, sorted_index_, iota_, rank_, pcounts_,
+      run_start_;  // pcounts_: max_pillars kept counts, then the kStatCount stats
+  // Each cell's pillar (NumberOp): the site index of the network's input after the in-graph
+  // pillarizer, read by block 1's sparse conv (pillarized_on_device_).
+  scu::DeviceSiteIndex pillar_index_;
+  bool pillarized_on_device_ = false;  // the frame being enqueued ran the in-graph pillarizer
   scu::detail::ScanBuffer admit_scan_, number_scan_, offsets_scan_;
   scu::DeviceBuffer<uint32_t> keys_, sorted_keys_;
   scu::DeviceBuffer<unsigned char> pz_tmp_;
