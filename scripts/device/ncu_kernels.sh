@@ -14,19 +14,7 @@ set -uo pipefail
 mode="sparse graph/fp16"
 case "${1:-}" in */fp16|*/fp32) mode=$1; shift ;; esac
 [ $# -gt 0 ] || { echo "ncu_kernels.sh: name at least one kernel regex" >&2; exit 2; }
-OUT=${OUT:-/tmp/out}
-mkdir -p "$OUT"
-build=/tmp/cudabuild
-bench=$build/pointpillars_drone/detector/bench_detector_cuda
-export LD_LIBRARY_PATH=$(pwd)/.devdeps/lib/x86_64-linux-gnu:${LD_LIBRARY_PATH:-}
-if [ ! -x "$bench" ]; then
-  OUT=/tmp/ra bash scripts/device/run_all.sh configure > /tmp/ra_cfg.txt 2>&1
-  ninja -C $build -j16 bench_detector_cuda > /tmp/ncu_build.log 2>&1 || { tail -20 /tmp/ncu_build.log; exit 1; }
-fi
-mkdir -p /tmp/ed && [ -n "$(ls /tmp/ed 2>/dev/null)" ] || tar xzf build-evaluator/eval_data.tgz -C /tmp/ed
-las=$(ls /tmp/ed/*/test/test_field_enter_late.las | head -1)
-ncu_bin=$(command -v ncu || ls /opt/nvidia/nsight-compute/*/ncu /usr/local/cuda/bin/ncu 2>/dev/null | head -1)
-[ -n "$ncu_bin" ] || { echo "ncu_kernels.sh: no ncu on this machine"; exit 1; }
+source scripts/device/ncu_setup.sh ncu_kernels.sh
 gp=()
 case $mode in *graph*) gp=(--graph-profiling node) ;; esac
 i=0
