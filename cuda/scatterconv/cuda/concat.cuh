@@ -143,7 +143,6 @@ void sparse_concat_into(Context& ctx, const std::vector<const DeviceSparseTensor
     all_indices &= ix != nullptr;
   }
   index.shape(f.batch, f.height, f.width);
-  detail::begin_marks(ctx, cells);
   int64_t sites = 0;
   if (all_indices && ctx.concat_sites_from_indices) {  // one kernel: the union of the inputs' indices
     detail::UnionCells u{};
@@ -151,6 +150,7 @@ void sparse_concat_into(Context& ctx, const std::vector<const DeviceSparseTensor
     for (size_t i = 0; i < inputs.size(); ++i) u.grid[i] = input_indices[i]->grid.data();
     sites = detail::compact_sites(ctx, u, index, out, options.overflow, options.needed_sites);
   } else {  // a mark kernel per input, then the scan
+    detail::begin_marks(ctx, cells);
     TapGeometry same{1, 1, 1, 1, 0, 0, 1, 1, f.height, f.width, ConvDirection::forward};
     for (const auto* t : inputs) detail::mark_reached(ctx, *t, same);
     sites = detail::finish_marks(ctx, index, out, options.overflow, options.needed_sites);

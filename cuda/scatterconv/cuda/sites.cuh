@@ -233,8 +233,8 @@ namespace detail {
 // Output-site passes. Marked: begin_marks readies the mask of an output grid, mark_reached
 // marks what an input's sites reach through g, finish_marks scans and compacts into index,
 // out.coords and out.count. A concat's union, where every input's index is given
-// (Context::concat_sites_from_indices): begin_marks, then compact_sites with UnionCells, one
-// kernel that reads the inputs' indices from each output cell and compacts. Either way at most
+// (Context::concat_sites_from_indices): compact_sites with UnionCells alone, one kernel that
+// reads the inputs' indices at each output cell and compacts (no mask). Either way at most
 // out.capacity sites (see CompactSitesOp; overflow and total are optional device ints). With
 // SiteCount::host the unclamped count is copied back (one synchronisation): out.num_sites and
 // index.num_sites get it clamped to the capacity and it is returned. With SiteCount::device
@@ -298,7 +298,6 @@ int64_t compact_sites(Context& ctx, const Cells& cells, DeviceSiteIndex& index,
     const int tiles = int(scan_tiles(n));
     launch_scan_apply(site_scan_state(ctx, tiles), tiles, n, op, ctx.stream(), ctx.programmatic());
   }
-  ctx.ws.mask_clean = true;  // the scan (or, with no cells, nothing) leaves the mask zero
   const int64_t count = host ? read_count(ctx, total) : -1;
   out.num_sites = host ? std::min(count, out.capacity) : -1;
   index.num_sites = out.num_sites;
@@ -308,7 +307,10 @@ int64_t compact_sites(Context& ctx, const Cells& cells, DeviceSiteIndex& index,
 template <class U>
 int64_t finish_marks(Context& ctx, DeviceSiteIndex& index, DeviceSparseTensor<U>& out,
                      int32_t* overflow = nullptr, int32_t* total = nullptr) {
-  return compact_sites(ctx, MarkedCells{ctx.ws.mask.data()}, index, out, overflow, total);
+  const int64_t count =
+      compact_sites(ctx, MarkedCells{ctx.ws.mask.data()}, index, out, overflow, total);
+  ctx.ws.mask_clean = true;  // the scan (or, with no cells, nothing) left the mask zero
+  return count;
 }
 
 // The output sites of a sparse / transposed convolution; out must already be shaped with its

@@ -839,7 +839,7 @@ class NetworkGpu final : public NetworkGpuBase {
     set_site_count(scu::SiteCount::device);
     input_.num_sites = -1;
     capping_ = false;
-    forward();
+    forward(nullptr);
     SCATTERCONV_CUDA_CHECK(cudaStreamSynchronize(stream_));
     site_bound_ = site_cap_ = site_seen_;
     if (opt_.pillarizer == PillarizerMode::in_graph) reserve_points(0);
@@ -992,14 +992,15 @@ class NetworkGpu final : public NetworkGpuBase {
     // the end the graph is a chain of kernels (with PDL, launch.cuh, each launched while the one
     // before runs). The pillarizer / network split is timed in eager mode only: in a graph
     // the event node would break that chain, and its times were refused anyway (fill_times).
-    pillarized_on_device_ = with_pillarizer;
     const auto body = [&] {
       SCATTERCONV_CUDA_CHECK(cudaMemsetAsync(frame_counts_.data() + kOverflow, 0, sizeof(int32_t), s));
       if (with_pillarizer) {
         pillarize();
         if (!opt_.graph) SCATTERCONV_CUDA_CHECK(cudaEventRecord(ev_mid_, s));
       }
-      forward();
+      // Block 1's input is the pillars: the in-graph pillarizer's index of them, else (pillars
+      // from the host) the library builds one.
+      forward(with_pillarizer ? &pillar_index_ : nullptr);
       publish(with_pillarizer);
     };
     if (!opt_.graph) {
@@ -1137,7 +1138,9 @@ class NetworkGpu final : public NetworkGpuBase {
   }
 
   // Everything from the staged pillars to the candidates: what the graph holds.
-  void forward() {
+  // pillar_index: the site index of input_ (the in-graph pillarizer's), or null for the
+  // library to build one.
+  void forward(const scu::DeviceSiteIndex* pillar_index) {
     scu::Context& ctx = *ctx_;
     cudaStream_t s = stream_;
     const T* head_in = nullptr;
@@ -1189,9 +1192,7 @@ class NetworkGpu final : public NetworkGpuBase {
           scu::ConvOptions o;
           o.relu = l.desc->relu;
           if (l.desc->kind == LayerKind::sparse_conv) {
-            // Block 1's input is the pillars: the in-graph pillarizer's index of them, else
-            // (pillars from the host or the Thrust pillarizer) the library builds one.
-            o.input_index = b > 0 ? &block_index_[b - 1] : pillarized_on_device_ ? &pillar_index_ : nullptr;
+            o.input_index = b > 0 ? &block_index_[b - 1] : pillar_index;
             o.output_index = &block_index_[b];
             site_options(o, site);
             scu::sparse_conv2d_into(ctx, *in, l.w.data(), l.b.data(), l.desc->out_channels, l.desc->params, out, o);
@@ -1412,9 +1413,8 @@ class NetworkGpu final : public NetworkGpuBase {
   scu::DeviceBuffer<int32_t> n_dev_, cell_of_, first_, admitted_, sorted_index_, iota_, rank_, pcounts_,
       run_start_;  // pcounts_: max_pillars kept counts, then the kStatCount stats
   // Each cell's pillar (NumberOp): the site index of the network's input after the in-graph
-  // pillarizer, read by block 1's sparse conv (pillarized_on_device_).
+  // pillarizer, read by block 1's sparse conv (forward's pillar_index).
   scu::DeviceSiteIndex pillar_index_;
-  bool pillarized_on_device_ = false;  // the frame being enqueued ran the in-graph pillarizer
   scu::detail::ScanBuffer admit_scan_, number_scan_, offsets_scan_;
   scu::DeviceBuffer<uint32_t> keys_, sorted_keys_;
   scu::DeviceBuffer<unsigned char> pz_tmp_;
