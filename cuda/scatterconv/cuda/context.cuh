@@ -24,7 +24,8 @@ namespace scatterconv::cuda {
 
 // How the operators compute the products.
 enum class Algo {
-  automatic,     // tiled where it applies, else gemm_scatter
+  automatic,     // per layer by size (choose_path in ops.cuh): one_to_one, tiled, gather_gemm or
+                 // gemm_scatter
   gemm_scatter,  // the paper's path: cuBLAS GEMM of all taps, atomicAdd scatter, epilogue
   tiled,         // one kernel: output tiles gather their inputs through the site index into
                  // shared memory, products stay in registers, epilogue fused (no atomics)
@@ -130,7 +131,7 @@ class Context {
   // Options read by every operator.
   Algo algo = Algo::automatic;
   SiteCount site_count = SiteCount::host;
-  bool allow_tf32 = false;       // float GEMMs of gemm_scatter and the dense baseline on TF32
+  bool allow_tf32 = false;       // float GEMMs of gemm_scatter, gather_gemm and the dense baseline on TF32
   bool validate_inputs = false;  // copy each device input's coords to the host and check them
   bool tiled_pipeline = true;    // tiled: pipelined loads (false: the single-stage kernel)
   // tiled __half: input channels per step, 32 or 64 (0: 64 from 64 input channels on; 64 falls
