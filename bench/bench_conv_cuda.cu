@@ -749,8 +749,8 @@ void bench_dense_backbone(benchmark::State& state, bool graph) {
 // 1, mark kernel + scan), and a concat of three tensors with the scene's sites shifted by 0, 1
 // and 2 cells (504 x 504 cells), marked (a mark kernel per input + scan) and from the inputs'
 // indices (one kernel). The scan alone (scan.cuh, a 0/1 input near the scene's density,
-// compacted): a one-shot state (the site passes' until session 14: the last block clears it)
-// against a ScanBuffer's epochs (no clearing), at 2,048 to 262,144 items.
+// compacted) on a ScanBuffer (epochs, no clearing), at 2,048 to 262,144 items. (Session 14's
+// one-shot rows, a state its last block cleared: 1.0-1.3 us more a launch; the path is gone.)
 constexpr int kGraphReps = 20;
 
 double graph_us_per_launch(const std::function<void()>& body) {
@@ -834,7 +834,7 @@ struct CompactOp {  // the scan's epilogue for the benchmark: item i to its pref
   __device__ void finish(int32_t) const {}
 };
 
-void bench_scan(benchmark::State& state, int64_t n, bool one_shot) {
+void bench_scan(benchmark::State& state, int64_t n) {
   std::mt19937 gen(5);
   std::bernoulli_distribution bit(0.08);
   std::vector<int32_t> host(static_cast<size_t>(n));
@@ -843,20 +843,9 @@ void bench_scan(benchmark::State& state, int64_t n, bool one_shot) {
   SCATTERCONV_CUDA_CHECK(
       cudaMemcpy(v.data(), host.data(), sizeof(int32_t) * size_t(n), cudaMemcpyHostToDevice));
   const CompactOp op{v.data(), out.data()};
-  const int tiles = int(scu::detail::scan_tiles(n));
-  scu::DeviceBuffer<unsigned long long> words(size_t(tiles) + 2);
-  SCATTERCONV_CUDA_CHECK(
-      cudaMemset(words.data(), 0, sizeof(unsigned long long) * (size_t(tiles) + 2)));
   scu::detail::ScanBuffer buf(n);
-  const double us = graph_us_per_launch([&] {
-    if (one_shot)
-      scu::detail::launch_scan_apply(words.data(), tiles, n, op, g_stream, false,
-                                     words.data() + 1 + tiles);
-    else
-      scu::detail::scan_apply(buf, n, op, g_stream);
-  });
-  report(state, "scan " + std::to_string(n) + (one_shot ? " one-shot" : " epochs") + " (graph)",
-         us, 0, double(n) * 8.0, false);
+  const double us = graph_us_per_launch([&] { scu::detail::scan_apply(buf, n, op, g_stream); });
+  report(state, "scan " + std::to_string(n) + " epochs (graph)", us, 0, double(n) * 8.0, false);
 }
 
 void register_all() {
@@ -930,9 +919,7 @@ void register_all() {
     reg(std::string("sites/concat3/") + (from_indices ? "from-indices" : "marked"),
         [=](benchmark::State& s) { bench_concat_site_pass(s, from_indices); });
   for (int64_t n : {2048, 16384, 65536, 262144})
-    for (bool one_shot : {true, false})
-      reg("scan/" + std::string(one_shot ? "one-shot/" : "epochs/") + std::to_string(n),
-          [=](benchmark::State& s) { bench_scan(s, n, one_shot); });
+    reg("scan/epochs/" + std::to_string(n), [=](benchmark::State& s) { bench_scan(s, n); });
 #if defined(SCATTERCONV_BENCH_CUDNN)
   for (bool graph : {false, true}) {
     const std::string sfx = graph ? "graph" : "eager";

@@ -7,8 +7,7 @@
 // and a grid of 4096 tiles exceeds what the GPU holds at once. Inputs come from
 // SCATTERCONV_TEST_SEED, else a random seed (printed; one stream for all the test cases, so a
 // seed replays a failure when the same test cases run). Also: back-to-back launches with
-// programmatic dependent launch, and one-shot states (the site passes' kind) of changing tile
-// counts on the same words without a memset. Exits 77 (skipped) where no GPU is present.
+// programmatic dependent launch. Exits 77 (skipped) where no GPU is present.
 #define CATCH_CONFIG_RUNNER
 #include <catch2/catch.hpp>
 
@@ -471,72 +470,6 @@ TEST_CASE("launches back to back with programmatic dependent launch: epochs stil
   std::printf("programmatic dependent launch: %s\n",
               pdl ? "supported here: the launches below use it" : "not supported here: plain launches");
   back_to_back_rounds(12, pdl, "PDL");
-}
-
-// One-shot states (launch_scan_apply with a done word, as the site passes use them): launches of
-// changing tile counts follow each other on the same words with no memset, a stalled tile 0
-// making its block the last one out (the one that zeroes the state) while the others finished
-// long before, eager and from a graph, with PDL where the device has it. After each batch every
-// word is zero again.
-TEST_CASE("one-shot states: changing tile counts back to back on the same words, no memset",
-          "[scan][oneshot]") {
-  const bool pdl = pdl_here();
-  cudaStream_t stream = nullptr;
-  SCATTERCONV_CUDA_CHECK(cudaStreamCreateWithFlags(&stream, cudaStreamNonBlocking));
-  constexpr int kMaxTiles = 60;
-  scu::DeviceBuffer<unsigned long long> state(2 + kMaxTiles);
-  SCATTERCONV_CUDA_CHECK(cudaMemset(state.data(), 0, sizeof(unsigned long long) * (2 + kMaxTiles)));
-  auto tiles_of = [](int64_t n) { return int(std::max<int64_t>(1, scd::scan_tiles(n))); };
-  auto launch = [&](Run& r, bool slow) {
-    const int tiles = tiles_of(r.n);
-    unsigned long long* done = state.data() + 1 + tiles;
-    if (slow)
-      scd::launch_scan_apply(state.data(), tiles, r.n, SlowTilesOp{{r.op()}}, stream, pdl, done);
-    else
-      scd::launch_scan_apply(state.data(), tiles, r.n, r.op(), stream, pdl, done);
-  };
-  auto all_zero = [&](const std::string& what) {
-    std::vector<unsigned long long> w(2 + kMaxTiles);
-    SCATTERCONV_CUDA_CHECK(cudaMemcpy(w.data(), state.data(), sizeof(unsigned long long) * w.size(),
-                                      cudaMemcpyDeviceToHost));
-    int nonzero = 0;
-    for (auto x : w) nonzero += x != 0;
-    INFO(what);
-    CHECK(nonzero == 0);
-  };
-  std::uniform_int_distribution<int64_t> any(0, int64_t(kMaxTiles) * kTile);
-  for (int round = 0; round < 3; ++round) {
-    std::vector<std::unique_ptr<Run>> runs;
-    for (int i = 0; i < 10; ++i) {
-      const int64_t n = i == 0 ? 0 : i == 1 ? int64_t(kMaxTiles) * kTile : i == 2 ? 1 : any(rng());
-      runs.push_back(std::make_unique<Run>(n, kKinds[size_t(i) % 3]));
-      runs.back()->prepare(stream);
-    }
-    for (size_t i = 0; i < runs.size(); ++i) launch(*runs[i], i == 4 && runs[i]->n > 0);
-    SCATTERCONV_CUDA_CHECK(cudaStreamSynchronize(stream));
-    for (auto& r : runs) r->check("one-shot round " + std::to_string(round));
-    all_zero("after round " + std::to_string(round));
-  }
-  // A graph of three one-shot launches of different tile counts, replayed on new inputs.
-  Run a(3 * kTile + 7, Kind::binary), b(int64_t(kMaxTiles) * kTile, Kind::small), c(kTile / 3, Kind::signed_small);
-  cudaGraph_t graph = nullptr;
-  cudaGraphExec_t exec = nullptr;
-  SCATTERCONV_CUDA_CHECK(cudaStreamBeginCapture(stream, cudaStreamCaptureModeThreadLocal));
-  launch(a, false);
-  launch(b, false);
-  launch(c, false);
-  SCATTERCONV_CUDA_CHECK(cudaStreamEndCapture(stream, &graph));
-  SCATTERCONV_CUDA_CHECK(cudaGraphInstantiateWithFlags(&exec, graph, 0));
-  for (int replay = 0; replay < 4; ++replay) {
-    for (Run* r : {&a, &b, &c}) r->prepare(stream);
-    SCATTERCONV_CUDA_CHECK(cudaGraphLaunch(exec, stream));
-    SCATTERCONV_CUDA_CHECK(cudaStreamSynchronize(stream));
-    for (Run* r : {&a, &b, &c}) r->check("one-shot graph replay " + std::to_string(replay));
-    all_zero("after graph replay " + std::to_string(replay));
-  }
-  cudaGraphExecDestroy(exec);
-  cudaGraphDestroy(graph);
-  cudaStreamDestroy(stream);
 }
 
 TEST_CASE("scan_apply and ScanBuffer refuse bad arguments", "[scan][bad]") {

@@ -19,6 +19,7 @@
 #include "scatterconv/cuda/error.cuh"
 #include "scatterconv/cuda/launch.cuh"
 #include "scatterconv/cuda/lt_gemm.cuh"
+#include "scatterconv/cuda/scan.cuh"
 
 namespace scatterconv::cuda {
 
@@ -60,7 +61,7 @@ struct Workspace {
   DeviceBuffer<int32_t> mask;           // the 0/1 site mask of a grid (marked site passes)
   bool mask_clean = false;              // mask known to be all zero (sites.cuh, begin_marks)
   // The site passes' scan states, one per tile count (sites.cuh, site_scan_state)
-  std::map<int, DeviceBuffer<unsigned long long>> site_scan_states;
+  std::map<int, ScanBuffer> site_scan_states;
   DeviceBuffer<unsigned char> scan_tmp; // CUB's scan scratch
   DeviceBuffer<float> products;         // gemm_scatter: N x (taps x Cout) products
   DeviceBuffer<float> accum;            // gemm_scatter: fp32 accumulator of the scatter;

@@ -37,15 +37,9 @@
 // start while the kernel before it still runs, so the ticket is taken only after
 // enter_dependent_grid(): by then every earlier grid in the stream has completed (each waited
 // on its own predecessor before releasing the next), the previous launch on the state included.
-//
-// One-shot states (launch_scan_apply with a `done` word, for launches of changing tile counts on
-// one set of words; the site passes used them until they took one epoch state per tile count,
-// sites.cuh, the clearing costing about 1 us a launch): the launch starts from a zeroed state
-// (ticket and status words, epoch 0), and the last block to finish zeroes them again, and
-// `done`, so that the next launch on the same words, of any tile count that fits them, needs
-// no memset. Each block adds
-// 1 to `done` after its last access to the state (fenced); the one that brings it to `tiles`
-// knows every other block is finished with it.
+// (Uses of changing tile counts take a state per count: sites.cuh's site passes. A one-shot
+// state that its last block cleared for a launch of any count cost about 1 us a launch more
+// inside a graph, docs/cuda.md run 10, and was removed.)
 #pragma once
 
 #include <cub/block/block_scan.cuh>
@@ -146,12 +140,10 @@ __device__ inline void scan_tile(const Op& op, int64_t n, unsigned long long* st
 }
 
 // Launch with exactly `tiles` blocks of kScanThreads threads, tiles x kScanTile >= n, and the
-// same `tiles` in every launch on `state` (see the top of the file); done: null, or the word
-// of a one-shot state (zeroed state at the launch, zeroed again by its last block).
+// same `tiles` in every launch on `state` (see the top of the file).
 template <class Op>
 __global__ void __launch_bounds__(kScanThreads)
-    scan_apply_kernel(Op op, int64_t n, unsigned long long* state, int tiles,
-                      unsigned long long* done) {
+    scan_apply_kernel(Op op, int64_t n, unsigned long long* state, int tiles) {
   using BlockScan = cub::BlockScan<int32_t, kScanThreads>;
   __shared__ typename BlockScan::TempStorage scan_storage;
   __shared__ unsigned long long s_ticket;
@@ -171,20 +163,6 @@ __global__ void __launch_bounds__(kScanThreads)
   } else {
     scan_tile(op, n, status, tile, epoch, last, last_tile, scan_storage, s_prefix);
   }
-  if (done) {  // a one-shot state: the last block out zeroes it for the next launch
-    __shared__ bool s_last;
-    __syncthreads();  // the whole block is past its accesses to the state
-    if (threadIdx.x == 0) {
-      __threadfence();
-      s_last = atomicAdd(done, 1ull) == static_cast<unsigned long long>(tiles) - 1;
-    }
-    __syncthreads();
-    if (s_last) {
-      __threadfence();
-      for (int i = int(threadIdx.x); i <= tiles; i += kScanThreads) state[i] = 0;
-      if (threadIdx.x == 0) *done = 0;
-    }
-  }
 }
 
 // One launch on a caller-managed state (1 + tiles words, zeroed before its first launch, every
@@ -192,13 +170,9 @@ __global__ void __launch_bounds__(kScanThreads)
 // Throws std::invalid_argument, launching nothing, when n is negative, more than the tiles hold,
 // or more than the int32 prefix sums hold.
 // programmatic: launched with PDL (launch.cuh; where the device and runtime have it).
-// done: null (the state's tile count is fixed, epochs keep launches apart), or a word of a
-// one-shot state: state and done zero at the launch, zeroed again by its last block, so that
-// launches of any tile count (state holding 1 + tiles words) follow each other on it.
 template <class Op>
 void launch_scan_apply(unsigned long long* state, int tiles, int64_t n, const Op& op,
-                       cudaStream_t stream, bool programmatic = false,
-                       unsigned long long* done = nullptr) {
+                       cudaStream_t stream, bool programmatic = false) {
   static_assert(std::is_trivially_copyable<Op>::value,
                 "scan_apply: Op is copied to the kernel by value");
   // The sums of 0/1 values reach n: beyond INT32_MAX they would wrap (BlockScan, prefix +
@@ -212,7 +186,7 @@ void launch_scan_apply(unsigned long long* state, int tiles, int64_t n, const Op
                                 " items on " + std::to_string(tiles) + " tiles of " +
                                 std::to_string(kScanTile));
   launch_kernel(programmatic, scan_apply_kernel<Op>, unsigned(tiles), kScanThreads, 0, stream,
-                "scan_apply_kernel", op, n, state, tiles, done);
+                "scan_apply_kernel", op, n, state, tiles);
 }
 
 // The state of scan_apply launches: the ticket and the status words of a fixed tile count,

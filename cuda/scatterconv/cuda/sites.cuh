@@ -254,23 +254,16 @@ inline void begin_marks(Context& ctx, int64_t cells) {
   ctx.ws.mask_clean = false;  // until this pass's scan is enqueued (compact_sites)
 }
 
-// The scan state (scan.cuh: a ticket and `tiles` status words) of the context's site passes of
-// `tiles` tiles. One per tile count: every launch on a state runs its tile count, so passes of
-// one count follow each other through the state's epochs, with nothing to clear at the end of
-// a pass or before the next (a one-shot state's done word and its last block's clearing cost
-// about 1 us a pass inside a graph: docs/cuda.md run 10). Made, and zeroed on the stream, by a
-// tile count's first pass, so an eager first call of a shape sizes it before any capture (as
-// for every buffer of the context).
-inline unsigned long long* site_scan_state(Context& ctx, int tiles) {
-  auto& states = ctx.ws.site_scan_states;
-  auto it = states.find(tiles);
-  if (it == states.end()) {
-    it = states.emplace(tiles, DeviceBuffer<unsigned long long>(size_t(tiles) + 1)).first;
-    SCATTERCONV_CUDA_CHECK(cudaMemsetAsync(it->second.data(), 0,
-                                           sizeof(unsigned long long) * (size_t(tiles) + 1),
-                                           ctx.stream()));
-  }
-  return it->second.data();
+// The scan state (scan.cuh's ScanBuffer) of the context's site passes over `cells` cells: one
+// per tile count, since every launch on a state must run its tile count; passes of one count
+// follow each other through the state's epochs, with nothing to clear at the end of a pass or
+// before the next. Made (allocated, zeroed, synchronised: ScanBuffer::reserve) by a tile
+// count's first pass, so an eager first call of a shape sizes it before any capture (as for
+// every buffer of the context).
+inline ScanBuffer& site_scan_state(Context& ctx, int64_t cells) {
+  ScanBuffer& buf = ctx.ws.site_scan_states[int(scan_tiles(cells))];
+  if (buf.tiles() == 0) buf.reserve(cells);  // scan_tiles(cells) tiles
+  return buf;
 }
 
 template <class T>
@@ -295,8 +288,7 @@ int64_t compact_sites(Context& ctx, const Cells& cells, DeviceSiteIndex& index,
                                    index.width,    out.capacity,
                                    out.coords.data(), out.count.data(),
                                    total,          overflow};
-    const int tiles = int(scan_tiles(n));
-    launch_scan_apply(site_scan_state(ctx, tiles), tiles, n, op, ctx.stream(), ctx.programmatic());
+    scan_apply(site_scan_state(ctx, n), n, op, ctx.stream(), ctx.programmatic());
   }
   const int64_t count = host ? read_count(ctx, total) : -1;
   out.num_sites = host ? std::min(count, out.capacity) : -1;
