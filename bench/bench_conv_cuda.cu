@@ -1,7 +1,8 @@
 // bench_conv_cuda: the CUDA backend against dense GPU convolution (im2col + cuBLAS, cuDNN) on the
 // paper's setting (504 x 504 grid, 5,124 active sites, 3x3, 16-256 channels) and the whole
 // backbone + head of DESIGN.md, fp32 and fp16, eager and replayed from a CUDA graph; and the
-// site passes and the scan alone, per launch inside a graph (rows sites/ and scan/).
+// site passes and the scan alone, per launch inside a graph (rows sites/ and scan/); and the
+// algorithms cuBLASLt offers for gather_gemm's GEMM shapes, each timed (rows lt/).
 //
 // Timing: CUDA events around each run, 10 warm-up runs, median of 200 runs (each Google
 // Benchmark entry runs its case once and reports that median as its manual time). Floors:
@@ -18,6 +19,7 @@
 #endif
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdio>
 #include <functional>
@@ -834,6 +836,63 @@ struct CompactOp {  // the scan's epilogue for the benchmark: item i to its pref
   __device__ void finish(int32_t) const {}
 };
 
+// The GEMMs of gather_gemm (cuBLASLt, bias + ReLU in its epilogue), one shape a row: every
+// algorithm cuBLASLt's heuristic offers (up to 16), each timed alone (median of 50 after 5
+// warm-ups), with its configuration: whether the heuristic's first (what the library takes, the
+// row's time) is far from the fastest offer, and whether those are split-K ones. Shapes: m =
+// Cout, n = output rows (a site capacity), k = 9 Cin, column-major as in gather_gemm.cuh.
+template <class T>
+void bench_lt_offers(benchmark::State& state, int m, int n, int k) {
+  scu::Context ctx(g_stream);
+  const bool half = std::is_same<T, __half>::value;
+  const DevVec<T> w(random_weights(size_t(m) * k, 0.05f, 11)), g(random_weights(size_t(k) * n, 1.f, 12)),
+      b(random_weights(size_t(m), 0.1f, 13));
+  scu::DeviceBuffer<T> d(size_t(m) * n);
+  const cudaDataType_t type = scu::detail::Num<T>::cuda_type;
+  scu::detail::LtPlan plan;
+  const auto offers = ctx.ws.lt.candidates(plan, 16, m, n, k, type, CUBLAS_COMPUTE_32F, b.get(), true,
+                                           ctx.ws.cublas.capacity(), w.get(), g.get(), d.data());
+  const double flops = 2.0 * m * n * k;
+  const std::string name = std::string("lt GEMM ") + type_name<T>() + " m" + std::to_string(m) + " n" +
+                           std::to_string(n) + " k" + std::to_string(k) + " (heuristic's first)";
+  if (offers.empty()) {
+    std::printf("lt offers %s: none\n", name.c_str());
+    state.SkipWithError("cuBLASLt offered no algorithm");
+    return;
+  }
+  auto config = [](const cublasLtMatmulAlgo_t& a, cublasLtMatmulAlgoConfigAttributes_t attr) {
+    uint32_t v = 0;  // int32 or uint32 by attribute; all small non-negative values
+    size_t written = 0;
+    if (cublasLtMatmulAlgoConfigGetAttribute(&a, attr, &v, sizeof(v), &written) != CUBLAS_STATUS_SUCCESS) return -1L;
+    return long(v);
+  };
+  double first_us = 0, best_us = 1e30;
+  for (size_t i = 0; i < offers.size(); ++i) {
+    plan.algo = offers[i].algo;
+    plan.workspace = offers[i].workspaceSize;
+    bool refused = false;
+    const double us = median_us([&] {
+      if (!refused && !ctx.ws.lt.run(plan, w.get(), g.get(), b.get(), d.data(), ctx.ws.cublas.data(), g_stream))
+        refused = true;
+    }, 5, 50);
+    std::printf("lt offer %s #%zu: id %ld tile %ld stages %ld splitK %ld reduction %ld swizzle %ld custom %ld "
+                "waves %.2f workspace %zu: %s%.1f us\n",
+                name.c_str(), i, config(offers[i].algo, CUBLASLT_ALGO_CONFIG_ID),
+                config(offers[i].algo, CUBLASLT_ALGO_CONFIG_TILE_ID), config(offers[i].algo, CUBLASLT_ALGO_CONFIG_STAGES_ID),
+                config(offers[i].algo, CUBLASLT_ALGO_CONFIG_SPLITK_NUM),
+                config(offers[i].algo, CUBLASLT_ALGO_CONFIG_REDUCTION_SCHEME),
+                config(offers[i].algo, CUBLASLT_ALGO_CONFIG_CTA_SWIZZLING),
+                config(offers[i].algo, CUBLASLT_ALGO_CONFIG_CUSTOM_OPTION), double(offers[i].wavesCount),
+                offers[i].workspaceSize, refused ? "refused at run time, " : "", us);
+    if (i == 0) first_us = us;
+    if (!refused) best_us = std::min(best_us, us);
+  }
+  std::printf("lt offers %s: %zu offers, first %.1f us, fastest %.1f us\n", name.c_str(), offers.size(), first_us,
+              best_us);
+  const double bytes = double(sizeof(T)) * (double(m) * k + double(k) * n + double(m) * n);
+  report(state, name, first_us, flops, bytes, half);
+}
+
 void bench_scan(benchmark::State& state, int64_t n) {
   std::mt19937 gen(5);
   std::bernoulli_distribution bit(0.08);
@@ -918,6 +977,14 @@ void register_all() {
   for (bool from_indices : {false, true})
     reg(std::string("sites/concat3/") + (from_indices ? "from-indices" : "marked"),
         [=](benchmark::State& s) { bench_concat_site_pass(s, from_indices); });
+  // gather_gemm's GEMM shapes (m = Cout, n = rows, k = 9 Cin): the detector's blocks at ~4,800
+  // pillars (capacities ~4,096 / 2,048 / 1,280) and the paper's scene at its input (5,124 rows).
+  for (const auto& mnk : std::vector<std::array<int, 3>>{
+           {64, 4096, 576}, {128, 2048, 1152}, {256, 1280, 2304}, {256, 5124, 2304}}) {
+    const std::string sh = "m" + std::to_string(mnk[0]) + "-n" + std::to_string(mnk[1]) + "-k" + std::to_string(mnk[2]);
+    reg("lt/fp32/" + sh, [=](benchmark::State& s) { bench_lt_offers<float>(s, mnk[0], mnk[1], mnk[2]); });
+    reg("lt/fp16/" + sh, [=](benchmark::State& s) { bench_lt_offers<__half>(s, mnk[0], mnk[1], mnk[2]); });
+  }
   for (int64_t n : {2048, 16384, 65536, 262144})
     reg("scan/epochs/" + std::to_string(n), [=](benchmark::State& s) { bench_scan(s, n); });
 #if defined(SCATTERCONV_BENCH_CUDNN)

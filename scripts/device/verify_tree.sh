@@ -13,14 +13,15 @@
 # 3. compare_detector.sh: the detector's frame time, this tree against the baseline, three
 #    rounds (compare.log);
 # 4. bench_conv_cuda rows matching the filter (default: the fp16 tiled and gather_gemm rows at
-#    64-256 channels, the capped backbone and cuDNN's; bench.log).
+#    64-256 channels, the capped backbone and cuDNN's, and the lt/ rows: cuBLASLt's offers for
+#    gather_gemm's GEMM shapes, each timed; bench.log, their summary lines printed).
 # VERIFY_QUICK=1: steps 1 and 2 only (no baseline, no benchmarks), for a short budget.
 # VERIFY_SANITIZE=1: after step 2, compute-sanitizer's racecheck and synccheck on test_scan and
 #   memcheck on test_cuda_ops' randomized half case (sanitize.log; 150 s each at most).
 # VERIFY_JOBS (default 12) / VERIFY_BASELINE_JOBS (default 8): build jobs of the two builds.
 # $OUT: build.log, tests.log, compare.log, bench.log (and sanitize.log).
 set -uo pipefail
-filter=${1:-'(submanifold|sparse)/fp16/(tiled|tiled-1group|tiled-2group|gather_gemm|automatic)/(64|128|256)/|graph-capped|backbone/cudnn/fp(16|32)/graph'}
+filter=${1:-'(submanifold|sparse)/fp16/(tiled|tiled-1group|tiled-2group|gather_gemm|automatic)/(64|128|256)/|graph-capped|backbone/cudnn/fp(16|32)/graph|lt/'}
 OUT=${OUT:-/tmp/out}
 mkdir -p "$OUT"
 root=$(pwd)
@@ -74,6 +75,6 @@ fi
 bash scripts/device/compare_detector.sh | tail -6
 timeout 150 $build/bench_cuda/bench_conv_cuda --benchmark_filter="$filter" > "$OUT/bench.log" 2>&1
 echo "bench_conv_cuda rc=$?"
-grep -E "^device|^measured|sparse backbone" "$OUT/bench.log" | head -10
+grep -E "^device|^measured|sparse backbone|^lt offers" "$OUT/bench.log" | head -20
 sed -n '/^| case/,$p' "$OUT/bench.log" | head -70
 echo "verify_tree.sh: $(( $(date +%s) - t0 )) s"

@@ -334,6 +334,9 @@ void compare_op(scu::Context& ctx, Op op, SparseTensor<float> in, int cout, cons
       const uint64_t fused_before = ctx.ws.fused_gemm_calls;
       gpu_op<T>(ctx, op, din, dw.get(), with_bias ? db.get() : nullptr, cout, p, relu, out);
       check_same(scu::to_host(ctx, out), ref);
+      // The device count too (to_host reads the host's count under SiteCount::host): every later
+      // kernel reads it, whatever the mode.
+      CHECK(scu::detail::read_count(ctx, out.count.data()) == ref.num_sites());
       // The paths a variant asks for ran (the host may decline them silently, right either way),
       // and none ran where the options rule it out.
       const bool two_groups = ctx.ws.tiled_two_group_launches > two_groups_before;
@@ -478,6 +481,16 @@ TEMPLATE_TEST_CASE("cuda operators on empty input", "[cuda]", float, __half) {
     for (Op op : {Op::sparse, Op::submanifold, Op::transposed})
       compare_op<TestType>(ctx, op, empty, 6, p, true, true);
   }
+  // The one-to-one layers (1x1; transposed kernel == stride) with channels the one-to-one kernel
+  // takes in half (cin % 8, cout % 16): its path's empty output, count included.
+  empty.channels = 16;
+  Conv2dParams one, up;
+  one.kernel = {1, 1};
+  up.kernel = up.stride = {2, 2};
+  // (compare_op runs every algorithm variant)
+  compare_op<TestType>(ctx, Op::submanifold, empty, 16, one, true, true);
+  compare_op<TestType>(ctx, Op::sparse, empty, 16, one, true, true);
+  compare_op<TestType>(ctx, Op::transposed, empty, 16, up, true, true);
 }
 
 TEMPLATE_TEST_CASE("submanifold reuses the output index of a sparse conv", "[cuda]", float, __half) {

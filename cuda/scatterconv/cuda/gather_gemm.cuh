@@ -30,22 +30,30 @@ template <class T>
 constexpr int kGatherVec = 16 / sizeof(T);
 
 // One thread per (row, tap, vector of V channels). Rows at or past the device count are left
-// alone: the epilogue never reads their products.
+// alone: the epilogue never reads their products. copy_coords / copy_count (a submanifold
+// conv, whose output sites are its input's: out_coords / out_count are then the input's) also
+// receive the rows' coords and the count, so the output needs no copy nodes of its own (two
+// per layer in a graph, as the tiled kernel does it).
 template <class T, int V>
 __global__ void gather_rows_kernel(const T* __restrict__ x, int cin,
                                    const int32_t* __restrict__ in_index, int in_h, int in_w,
                                    const int32_t* __restrict__ out_coords,
                                    const int32_t* __restrict__ out_count, int64_t rows,
-                                   TapGeometry inv, T* __restrict__ gathered) {
+                                   TapGeometry inv, T* __restrict__ gathered,
+                                   int32_t* __restrict__ copy_coords,
+                                   int32_t* __restrict__ copy_count) {
   enter_dependent_grid();
   const int taps = inv.taps();
   const int vecs = cin / V;
   const int64_t e = int64_t(blockIdx.x) * blockDim.x + threadIdx.x;
+  if (copy_count && e == 0) *copy_count = *out_count;
   const int64_t rt = e / vecs;
   const int64_t r = rt / taps;
   if (r >= rows || r >= *out_count) return;
   const int t = int(rt % taps), v = int(e % vecs);
   const int32_t* c = out_coords + 3 * r;
+  if (copy_coords && t == 0 && v == 0)
+    for (int q = 0; q < 3; ++q) copy_coords[3 * r + q] = c[q];
   int iy, ix;
   int32_t nb = -1;
   if (inv.target(c[1], c[2], t, iy, ix)) nb = in_index[(int64_t(c[0]) * in_h + iy) * in_w + ix];
@@ -60,12 +68,14 @@ __global__ void gather_rows_kernel(const T* __restrict__ x, int cin,
   }
 }
 
-// out (out rows x cout) = epilogue(G W) for the output sites out_coords / out_count.
+// out (out rows x cout) = epilogue(G W) for the output sites out_coords / out_count; with
+// copy_coords / copy_count (both or neither) those are copied there too (gather_rows_kernel;
+// with no rows the caller gives the count: conv_products).
 template <class T>
 void gather_gemm_conv(Context& ctx, const T* x, int cin, const DeviceSiteIndex& in_index,
                       const int32_t* out_coords, const int32_t* out_count, int64_t out_rows,
                       const TapGeometry& inv, const T* weight, const T* bias, int cout, bool relu,
-                      T* out) {
+                      T* out, int32_t* copy_coords = nullptr, int32_t* copy_count = nullptr) {
   if (out_rows == 0) return;
   const int taps = inv.taps();
   const int64_t depth = int64_t(taps) * cin;
@@ -81,7 +91,7 @@ void gather_gemm_conv(Context& ctx, const T* x, int cin, const DeviceSiteIndex& 
   launch_kernel(ctx.programmatic(), vec ? gather_rows_kernel<T, V> : gather_rows_kernel<T, 1>,
                 blocks_for(threads), kThreads, 0, s, "gather_rows_kernel", x, cin,
                 in_index.grid.data(), in_index.height, in_index.width, out_coords, out_count,
-                out_rows, inv, g);
+                out_rows, inv, g, copy_coords, copy_count);
 
   // Column-major view: out^T (Cout x rows) = W^T (Cout x depth, ld Cout) * G^T (depth x rows).
   cublasComputeType_t compute = CUBLAS_COMPUTE_32F;

@@ -23,6 +23,7 @@
 #include <tuple>
 #include <type_traits>
 #include <utility>
+#include <vector>
 
 #include "scatterconv/cuda/error.cuh"
 
@@ -80,67 +81,39 @@ class LtGemms {
   // The plan of a shape, made on first use (workspace_bytes: what the algorithm may use), for
   // operands as aligned as a, b, d and bias are (the heuristic otherwise assumes 256 bytes for
   // a, b, d and takes a null bias pointer as aligned to anything, and cuBLASLt refuses less
-  // aligned pointers at run time). bias: m values of `type`, or null for no bias.
+  // aligned pointers at run time). bias: m values of `type`, or null for no bias. The algorithm
+  // is the heuristic's first.
   LtPlan& plan(int m, int n, int k, cudaDataType_t type, cublasComputeType_t compute,
                const void* bias, bool relu, size_t workspace_bytes, const void* a, const void* b,
                const void* d) {
-    const uint32_t align_a = alignment(a), align_b = alignment(b), align_d = alignment(d),
-                   align_bias = alignment(bias);
     const Key key{m, n, k, int(type), int(compute), bias != nullptr, relu,
-                  align_a, align_b, align_d, align_bias};
+                  alignment(a), alignment(b), alignment(d), alignment(bias)};
     auto it = plans_.find(key);
     if (it != plans_.end()) return *it->second;
     // Eager calls with exact site counts bring a new n every frame: a bounded cache (cleared
     // when full; graph mode's fixed capacities stay far below it).
     if (plans_.size() >= kMaxPlans) plans_.clear();
     auto p = std::make_unique<LtPlan>();
-    SCATTERCONV_CUBLAS_CHECK(cublasLtMatmulDescCreate(&p->op, compute, CUDA_R_32F));
-    const cublasLtEpilogue_t epi = bias ? (relu ? CUBLASLT_EPILOGUE_RELU_BIAS : CUBLASLT_EPILOGUE_BIAS)
-                                        : (relu ? CUBLASLT_EPILOGUE_RELU : CUBLASLT_EPILOGUE_DEFAULT);
-    SCATTERCONV_CUBLAS_CHECK(
-        cublasLtMatmulDescSetAttribute(p->op, CUBLASLT_MATMUL_DESC_EPILOGUE, &epi, sizeof(epi)));
-    // The heuristic reads the bias pointer's value for its alignment (cublasLt.h), so the real one
-    // (run() sets each call's own, of the same alignment: the key).
-    if (bias)
-      SCATTERCONV_CUBLAS_CHECK(
-          cublasLtMatmulDescSetAttribute(p->op, CUBLASLT_MATMUL_DESC_BIAS_POINTER, &bias, sizeof(bias)));
-    SCATTERCONV_CUBLAS_CHECK(cublasLtMatrixLayoutCreate(&p->a, type, uint64_t(m), uint64_t(k), int64_t(m)));
-    SCATTERCONV_CUBLAS_CHECK(cublasLtMatrixLayoutCreate(&p->b, type, uint64_t(k), uint64_t(n), int64_t(k)));
-    SCATTERCONV_CUBLAS_CHECK(cublasLtMatrixLayoutCreate(&p->d, type, uint64_t(m), uint64_t(n), int64_t(m)));
-    cublasLtMatmulPreference_t created = nullptr;
-    SCATTERCONV_CUBLAS_CHECK(cublasLtMatmulPreferenceCreate(&created));
-    LtPreference pref(created);
-    const uint64_t max_workspace = workspace_bytes;  // the attribute is a uint64_t
-    SCATTERCONV_CUBLAS_CHECK(cublasLtMatmulPreferenceSetAttribute(
-        pref.get(), CUBLASLT_MATMUL_PREF_MAX_WORKSPACE_BYTES, &max_workspace, sizeof(max_workspace)));
-    const std::pair<cublasLtMatmulPreferenceAttributes_t, uint32_t> aligns[] = {
-        {CUBLASLT_MATMUL_PREF_MIN_ALIGNMENT_A_BYTES, align_a},
-        {CUBLASLT_MATMUL_PREF_MIN_ALIGNMENT_B_BYTES, align_b},
-        {CUBLASLT_MATMUL_PREF_MIN_ALIGNMENT_C_BYTES, align_d},
-        {CUBLASLT_MATMUL_PREF_MIN_ALIGNMENT_D_BYTES, align_d}};
-    for (const auto& [attr, v] : aligns)
-      SCATTERCONV_CUBLAS_CHECK(cublasLtMatmulPreferenceSetAttribute(pref.get(), attr, &v, sizeof(v)));
-#if defined(CUBLAS_VER_MAJOR) && CUBLAS_VER_MAJOR < 12
-    // cuBLASLt 11.x's heuristic filters by an epilogue mask of the preference, whose default lets
-    // through algorithms of the default epilogue only; it may not read the descriptor's epilogue
-    // (cuBLASLt 12 removed the mask). The epilogue values are bit flags: the mask is the epilogue.
-    const uint32_t epilogue_mask = uint32_t(epi);
-    SCATTERCONV_CUBLAS_CHECK(cublasLtMatmulPreferenceSetAttribute(
-        pref.get(), CUBLASLT_MATMUL_PREF_EPILOGUE_MASK, &epilogue_mask, sizeof(epilogue_mask)));
-#endif
-    cublasLtMatmulHeuristicResult_t result{};
-    int found = 0;
-    const cublasStatus_t st = cublasLtMatmulAlgoGetHeuristic(handle_, p->op, p->a, p->b, p->d, p->d,
-                                                             pref.get(), 1, &result, &found);
-    SCATTERCONV_CUBLAS_CHECK(cublasLtMatmulPreferenceDestroy(pref.release()));
-    // NOT_SUPPORTED (no algorithm for this epilogue / type here) is an answer, not a failure.
-    if (st != CUBLAS_STATUS_NOT_SUPPORTED) SCATTERCONV_CUBLAS_CHECK(st);
-    if (st == CUBLAS_STATUS_SUCCESS && found > 0 && result.state == CUBLAS_STATUS_SUCCESS) {
-      p->algo = result.algo;
-      p->workspace = result.workspaceSize;
+    const auto found = heuristic(*p, 1, m, n, k, type, compute, bias, relu, workspace_bytes, a, b, d);
+    if (!found.empty()) {
+      p->algo = found[0].algo;
+      p->workspace = found[0].workspaceSize;
       p->usable = true;
     }
     return *(plans_[key] = std::move(p));
+  }
+
+  // Up to `most` algorithms the heuristic offers for a shape, in its order (best first by its
+  // own estimate), with p's descriptors made as plan() makes them (p.algo and p.usable are left
+  // alone; run() takes p with any of the results' algo copied in). Not cached: for benchmarks
+  // that time the offers (bench_conv_cuda's lt/ rows).
+  std::vector<cublasLtMatmulHeuristicResult_t> candidates(LtPlan& p, int most, int m, int n, int k,
+                                                          cudaDataType_t type,
+                                                          cublasComputeType_t compute,
+                                                          const void* bias, bool relu,
+                                                          size_t workspace_bytes, const void* a,
+                                                          const void* b, const void* d) {
+    return heuristic(p, most, m, n, k, type, compute, bias, relu, workspace_bytes, a, b, d);
   }
 
   // D = epilogue(A B) with a usable plan; bias: m values of the plan's type, or null when the
@@ -167,6 +140,63 @@ class LtGemms {
   }
 
  private:
+  // p's descriptors for the shape, then the heuristic's offers (at most `most`, those whose
+  // state is SUCCESS; none where it has no algorithm for this epilogue / type).
+  std::vector<cublasLtMatmulHeuristicResult_t> heuristic(LtPlan& p, int most, int m, int n, int k,
+                                                         cudaDataType_t type,
+                                                         cublasComputeType_t compute,
+                                                         const void* bias, bool relu,
+                                                         size_t workspace_bytes, const void* a,
+                                                         const void* b, const void* d) {
+    const uint32_t align_a = alignment(a), align_b = alignment(b), align_d = alignment(d);
+    SCATTERCONV_CUBLAS_CHECK(cublasLtMatmulDescCreate(&p.op, compute, CUDA_R_32F));
+    const cublasLtEpilogue_t epi = bias ? (relu ? CUBLASLT_EPILOGUE_RELU_BIAS : CUBLASLT_EPILOGUE_BIAS)
+                                        : (relu ? CUBLASLT_EPILOGUE_RELU : CUBLASLT_EPILOGUE_DEFAULT);
+    SCATTERCONV_CUBLAS_CHECK(
+        cublasLtMatmulDescSetAttribute(p.op, CUBLASLT_MATMUL_DESC_EPILOGUE, &epi, sizeof(epi)));
+    // The heuristic reads the bias pointer's value for its alignment (cublasLt.h), so the real one
+    // (run() sets each call's own, of the same alignment: the key).
+    if (bias)
+      SCATTERCONV_CUBLAS_CHECK(
+          cublasLtMatmulDescSetAttribute(p.op, CUBLASLT_MATMUL_DESC_BIAS_POINTER, &bias, sizeof(bias)));
+    SCATTERCONV_CUBLAS_CHECK(cublasLtMatrixLayoutCreate(&p.a, type, uint64_t(m), uint64_t(k), int64_t(m)));
+    SCATTERCONV_CUBLAS_CHECK(cublasLtMatrixLayoutCreate(&p.b, type, uint64_t(k), uint64_t(n), int64_t(k)));
+    SCATTERCONV_CUBLAS_CHECK(cublasLtMatrixLayoutCreate(&p.d, type, uint64_t(m), uint64_t(n), int64_t(m)));
+    cublasLtMatmulPreference_t created = nullptr;
+    SCATTERCONV_CUBLAS_CHECK(cublasLtMatmulPreferenceCreate(&created));
+    LtPreference pref(created);
+    const uint64_t max_workspace = workspace_bytes;  // the attribute is a uint64_t
+    SCATTERCONV_CUBLAS_CHECK(cublasLtMatmulPreferenceSetAttribute(
+        pref.get(), CUBLASLT_MATMUL_PREF_MAX_WORKSPACE_BYTES, &max_workspace, sizeof(max_workspace)));
+    const std::pair<cublasLtMatmulPreferenceAttributes_t, uint32_t> aligns[] = {
+        {CUBLASLT_MATMUL_PREF_MIN_ALIGNMENT_A_BYTES, align_a},
+        {CUBLASLT_MATMUL_PREF_MIN_ALIGNMENT_B_BYTES, align_b},
+        {CUBLASLT_MATMUL_PREF_MIN_ALIGNMENT_C_BYTES, align_d},
+        {CUBLASLT_MATMUL_PREF_MIN_ALIGNMENT_D_BYTES, align_d}};
+    for (const auto& [attr, v] : aligns)
+      SCATTERCONV_CUBLAS_CHECK(cublasLtMatmulPreferenceSetAttribute(pref.get(), attr, &v, sizeof(v)));
+#if defined(CUBLAS_VER_MAJOR) && CUBLAS_VER_MAJOR < 12
+    // cuBLASLt 11.x's heuristic filters by an epilogue mask of the preference, whose default lets
+    // through algorithms of the default epilogue only; it may not read the descriptor's epilogue
+    // (cuBLASLt 12 removed the mask). The epilogue values are bit flags: the mask is the epilogue.
+    const uint32_t epilogue_mask = uint32_t(epi);
+    SCATTERCONV_CUBLAS_CHECK(cublasLtMatmulPreferenceSetAttribute(
+        pref.get(), CUBLASLT_MATMUL_PREF_EPILOGUE_MASK, &epilogue_mask, sizeof(epilogue_mask)));
+#endif
+    std::vector<cublasLtMatmulHeuristicResult_t> results(size_t(most < 1 ? 1 : most));
+    int found = 0;
+    const cublasStatus_t st = cublasLtMatmulAlgoGetHeuristic(handle_, p.op, p.a, p.b, p.d, p.d, pref.get(),
+                                                             int(results.size()), results.data(), &found);
+    SCATTERCONV_CUBLAS_CHECK(cublasLtMatmulPreferenceDestroy(pref.release()));
+    // NOT_SUPPORTED (no algorithm for this epilogue / type here) is an answer, not a failure.
+    if (st != CUBLAS_STATUS_NOT_SUPPORTED) SCATTERCONV_CUBLAS_CHECK(st);
+    std::vector<cublasLtMatmulHeuristicResult_t> ok;
+    if (st == CUBLAS_STATUS_SUCCESS)
+      for (int i = 0; i < found && i < int(results.size()); ++i)
+        if (results[size_t(i)].state == CUBLAS_STATUS_SUCCESS) ok.push_back(results[size_t(i)]);
+    return ok;
+  }
+
   // m, n, k, type, compute, bias, relu, then the alignments of a, b, d and bias.
   using Key = std::tuple<int, int, int, int, int, bool, bool, uint32_t, uint32_t, uint32_t, uint32_t>;
   // The largest power of two up to 256 dividing p's address (256 for null).

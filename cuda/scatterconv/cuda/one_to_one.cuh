@@ -29,6 +29,10 @@ struct OneToOneArgs {
   int cout;                    // a multiple of the tile's BN
   bool relu;
   __half* out;  // out rows x cout
+  // A 1x1 submanifold conv (output sites = input sites, out_index = the input's index): the
+  // input's coords and count are copied here too, so the output needs no copy nodes. Else null.
+  int32_t* copy_coords;
+  int32_t* copy_count;
 };
 
 // Needs cin % 8 == 0, cout % 16 == 0, x, w and out 16-byte aligned (the host checks).
@@ -47,12 +51,15 @@ __global__ void __launch_bounds__(WM * WN * 32) one_to_one_f16_kernel(OneToOneAr
   const int cin = a.cin, cout = a.cout;
   const int c0 = blockIdx.y * BN, t = c0 / cout, o0 = c0 % cout;  // BN divides cout
   const int n_in = *a.in_count;
-  if (row0 >= n_in) return;
   const int tid = threadIdx.x;
+  if (a.copy_count && blockIdx.x == 0 && blockIdx.y == 0 && tid == 0) *a.copy_count = n_in;
+  if (row0 >= n_in) return;
   for (int r = tid; r < BM; r += NT) {
     int32_t row = -1;
     if (row0 + r < n_in) {
       const int32_t* c = a.in_coords + 3 * int64_t(row0 + r);
+      if (a.copy_coords && blockIdx.y == 0)
+        for (int q = 0; q < 3; ++q) a.copy_coords[3 * int64_t(row0 + r) + q] = c[q];
       int oy, ox;
       if (a.g.target(c[1], c[2], t, oy, ox))
         row = a.out_index[(int64_t(c[0]) * a.g.out_height + oy) * a.g.out_width + ox];
@@ -106,7 +113,7 @@ void launch_one_to_one_f16(bool programmatic, dim3 grid, cudaStream_t s, const O
 // 32 input rows x 64, 32 or 16 product columns a block (the widest that divides cout), 64 input
 // channels per step from 64 on, three stages.
 inline void one_to_one_f16(Context& ctx, const OneToOneArgs& a, int64_t in_rows) {
-  if (in_rows == 0) return;
+  if (in_rows == 0) return;  // (a copy's count with no rows: conv_products gives it)
   const int bn = a.cout % 64 == 0 ? 64 : a.cout % 32 == 0 ? 32 : 16;
   const dim3 grid(unsigned((in_rows + 31) / 32), unsigned(int64_t(a.g.taps()) * a.cout / bn));
   cudaStream_t s = ctx.stream();

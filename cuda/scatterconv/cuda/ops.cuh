@@ -82,7 +82,8 @@ enum class Path { tiled, gather_gemm, gemm_scatter, one_to_one };
 // Algo::automatic, from the measurements in docs/cuda.md (H200 run 1, H100 run 3): the one-to-one
 // scatters (1x1 kernels, transposed kernel == stride) are a GEMM and a store, which the
 // one-to-one kernel does in __half (Algo::tiled too) and gemm_scatter in float; fp32 FFMA tiles win only at small channel counts (cuBLAS' fp32 GEMM beats
-// them from 64 x 64 submanifold and 32 x 32 sparse on); fp16 tensor-core tiles win below 256 x 256.
+// them from 64 x 64 submanifold and 32 x 32 sparse on); fp16 tensor-core tiles win below 128 x 128
+// submanifold and 256 x 256 sparse.
 template <class T>
 Path choose_path(const Context& ctx, const TapGeometry& g, int cin, int cout, bool submanifold) {
   if (ctx.algo == Algo::gemm_scatter) return Path::gemm_scatter;
@@ -96,11 +97,12 @@ Path choose_path(const Context& ctx, const TapGeometry& g, int cin, int cout, bo
   if (ctx.algo == Algo::tiled) return Path::tiled;
   if (scatter_is_one_to_one(g)) return Path::gemm_scatter;
   // Run 3 (H100, 5,124 sites, docs/cuda.md): fp32 tiles lose to gather_gemm's SGEMM from 64 x 64
-  // submanifold and to gemm_scatter from 32 x 32 sparse on; fp16 tiles lose to gather_gemm at
-  // 256 x 256 submanifold and to gemm_scatter at 256 x 256 sparse.
+  // submanifold and to gemm_scatter from 32 x 32 sparse on; fp16 tiles lose to gemm_scatter at
+  // 256 x 256 sparse. Run 10 (H100): fp16 tiles lose to gather_gemm from 128 x 128 submanifold
+  // on (26.4 against 23.5 us at 128).
   const int64_t work = int64_t(cin) * cout;
   const bool tiles_win = std::is_same<T, __half>::value
-                             ? work < 256 * 256
+                             ? work < (submanifold ? 128 * 128 : 256 * 256)
                              : (submanifold ? work <= 32 * 32 : work <= 16 * 16);
   if (tiles_win) return Path::tiled;
   // Otherwise one cuBLAS GEMM: over the output rows (gather_gemm) where there are no more
@@ -127,7 +129,8 @@ const DeviceSiteIndex& input_index_for(Context& ctx, const DeviceSparseTensor<T>
 }
 
 // Products of in's sites scattered to the sites of out_index (out already holds coords/count,
-// or, with copy_from_input (submanifold), takes in's). in_index is needed by the tiled and
+// or, with copy_from_input (submanifold), takes in's: the tiled, gather and one-to-one kernels
+// copy them as they go, gemm_scatter with two copies). in_index is needed by the tiled and
 // gather_gemm paths. (copy_from_input was once the output's coords pointer doubling as the flag:
 // null for an output of capacity 0, so such an output never got its count.)
 template <class T>
@@ -136,6 +139,15 @@ void conv_products(Context& ctx, const DeviceSparseTensor<T>& in, const T* weigh
                    const DeviceSiteIndex* in_index, Path path, DeviceSparseTensor<T>& out,
                    bool relu, bool copy_from_input) {
   const int64_t out_rows = out.rows();
+  // The output's sites as the kernels read them, and where they copy them (copy_from_input).
+  const int32_t* const site_coords = copy_from_input ? in.coords.data() : out.coords.data();
+  const int32_t* const site_count = copy_from_input ? in.count.data() : out.count.data();
+  int32_t* const copy_coords = copy_from_input ? out.coords.data() : nullptr;
+  int32_t* const copy_count = copy_from_input ? out.count.data() : nullptr;
+  if (out_rows == 0) {  // no rows (capacity 0): nothing to compute, only the count to give
+    if (copy_count) set_device_count(ctx, copy_count, 0);
+    return;
+  }
   if (path == Path::tiled) {
     TiledArgs<T> a{};
     a.x = in.features.data();
@@ -143,49 +155,45 @@ void conv_products(Context& ctx, const DeviceSparseTensor<T>& in, const T* weigh
     a.in_index = in_index->grid.data();
     a.in_h = in.height;
     a.in_w = in.width;
-    a.out_coords = copy_from_input ? in.coords.data() : out.coords.data();
-    a.out_count = copy_from_input ? in.count.data() : out.count.data();
+    a.out_coords = site_coords;
+    a.out_count = site_count;
     a.inv = inverse_geometry(g, in.height, in.width);
     a.w = weight;
     a.bias = bias;
     a.cout = cout;
     a.relu = relu;
     a.out = out.features.data();
-    a.copy_coords = copy_from_input ? out.coords.data() : nullptr;
-    a.copy_count = copy_from_input ? out.count.data() : nullptr;
+    a.copy_coords = copy_coords;
+    a.copy_count = copy_count;
     a.pipeline = ctx.tiled_pipeline;
-    if (out_rows == 0) {
-      if (copy_from_input) set_device_count(ctx, out.count.data(), 0);
-      return;
-    }
     tiled_conv(ctx, a, out_rows);
     return;
   }
   // one_to_one: misaligned buffers (a caller's own pointers) take gemm_scatter.
   if (path == Path::one_to_one && !one_to_one_aligned(in.features.data(), weight, out.features.data()))
     path = Path::gemm_scatter;
-  if (copy_from_input) {
-    cudaStream_t s = ctx.stream();
-    if (in.rows() > 0)
-      SCATTERCONV_CUDA_CHECK(cudaMemcpyAsync(out.coords.data(), in.coords.data(),
-                                             sizeof(int32_t) * 3 * size_t(in.rows()),
-                                             cudaMemcpyDeviceToDevice, s));
-    SCATTERCONV_CUDA_CHECK(cudaMemcpyAsync(out.count.data(), in.count.data(), sizeof(int32_t),
-                                           cudaMemcpyDeviceToDevice, s));
+  if (path == Path::gather_gemm) {
+    gather_gemm_conv(ctx, in.features.data(), in.channels, *in_index, site_coords, site_count, out_rows,
+                     inverse_geometry(g, in.height, in.width), weight, bias, cout, relu,
+                     out.features.data(), copy_coords, copy_count);
+    return;
   }
   if (path == Path::one_to_one) {
     if constexpr (std::is_same<T, __half>::value) {
       const OneToOneArgs a{in.features.data(), in.channels, in.coords.data(), in.count.data(), g,
-                           out_index.grid.data(), weight, bias, cout, relu, out.features.data()};
+                           out_index.grid.data(), weight, bias, cout, relu, out.features.data(),
+                           copy_coords, copy_count};
       one_to_one_f16(ctx, a, in.rows());
     }
     return;
   }
-  if (path == Path::gather_gemm) {
-    gather_gemm_conv(ctx, in.features.data(), in.channels, *in_index, out.coords.data(),
-                     out.count.data(), out_rows, inverse_geometry(g, in.height, in.width), weight,
-                     bias, cout, relu, out.features.data());
-    return;
+  if (copy_from_input) {  // gemm_scatter
+    cudaStream_t s = ctx.stream();
+    SCATTERCONV_CUDA_CHECK(cudaMemcpyAsync(out.coords.data(), in.coords.data(),
+                                           sizeof(int32_t) * 3 * size_t(in.rows()),
+                                           cudaMemcpyDeviceToDevice, s));
+    SCATTERCONV_CUDA_CHECK(cudaMemcpyAsync(out.count.data(), in.count.data(), sizeof(int32_t),
+                                           cudaMemcpyDeviceToDevice, s));
   }
   gemm_scatter_conv(ctx, in, weight, bias, cout, g, out_index, out.count.data(), out_rows, relu,
                     out.features.data());

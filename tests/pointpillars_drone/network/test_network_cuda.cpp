@@ -395,7 +395,8 @@ TEST_CASE("graph site capacities: shrink, overflow, regrow and rerun give eager 
       for (int path = 0; path < 2; ++path) {  // 0: run(), 1: detect()
         CudaNetwork graph(m.layers(), m.config().pillars, go);
         const std::vector<int64_t> bounds = graph.site_capacities();
-        size_t capped = 1 + m.layers().upsamples.size();  // the concat, the upsamples, the sparse convs
+        size_t capped = 1;  // the concat, the upsamples of stride > 1, the sparse convs
+        for (const auto& u : m.layers().upsamples) capped += u.params.stride[0] * u.params.stride[1] > 1;
         for (const auto& block : m.layers().blocks)
           for (const auto& l : block) capped += l.kind == LayerKind::sparse_conv;
         REQUIRE(bounds.size() == capped);

@@ -54,17 +54,24 @@ constexpr int64_t kEarlyCandidates = 64;
 // The frame's results for the host, stored by one block straight into pinned host memory
 // (device-accessible, cudaHostGetDevicePointer): the first kEarlyCandidates records, the frame's
 // counts and, with the in-graph pillarizer, its stats. One kernel node of the graph where three
-// device-to-host copy nodes were, and a PDL link in the chain (launch.cuh).
+// device-to-host copy nodes were, and a PDL link in the chain (launch.cuh). It also clears the
+// overflow flag for the next frame once it has copied it (a memset node per frame less: every
+// frame's graph ends here, and the flag starts at 0, set so when the counts are reserved).
 struct PublishArgs {
   static constexpr int kRegions = 3;
   const int32_t* src[kRegions];
   int32_t* dst[kRegions];  // device pointers of pinned host memory
   int words[kRegions];     // 0: nothing
+  int32_t* clear;          // set to 0 after the copies (nullptr: nothing)
 };
 __global__ void publish_kernel(PublishArgs a) {
   scu::detail::enter_dependent_grid();
   for (int r = 0; r < PublishArgs::kRegions; ++r)
     for (int i = int(threadIdx.x); i < a.words[r]; i += int(blockDim.x)) a.dst[r][i] = a.src[r][i];
+  if (a.clear) {
+    __syncthreads();  // every copy has read the flag
+    if (threadIdx.x == 0) *a.clear = 0;
+  }
 }
 
 // ---- PFN --------------------------------------------------------------------------------------
@@ -291,7 +298,8 @@ enum PillarStat { kInRange, kOccupied, kInDropped, kUsed, kPillars, kStatCount }
 
 // The per-frame counts, gathered on the device and downloaded by one copy at the end of the
 // network: head sites, candidates, the site-capacity overflow flag, then each capped layer's
-// needed site count (forward order: per block its sparse convs and its upsample; the concat).
+// needed site count (forward order: per block its sparse convs and its upsample unless that
+// keeps the block's sites, identity_upsample; the concat).
 enum FrameCount { kHeadSites, kCandidates, kOverflow, kNeeded };
 
 // Speculative site capacities (graph mode): a count of n sites asks for 1.25 n + 64 rounded up
@@ -485,7 +493,7 @@ class NetworkGpu final : public NetworkGpuBase {
       n_sites_ = 1;  // the concat
       for (const auto& block : L_.blocks)
         for (const ConvLayer& l : block) n_sites_ += l.kind == LayerKind::sparse_conv;
-      n_sites_ += int(L_.upsamples.size());
+      for (size_t b = 0; b < L_.upsamples.size(); ++b) n_sites_ += !identity_upsample(b);
       history_.assign(size_t(kCapacityWindow * n_sites_), 0);
       reserve_buffers();
     } catch (...) {
@@ -542,24 +550,27 @@ class NetworkGpu final : public NetworkGpuBase {
     const bool in_graph = opt_.pillarizer == PillarizerMode::in_graph;
     use_head(false);
     if (in_graph) reserve_points(n);  // grows (and drops the points graph) only past the capacity
-    host_points_.reserve(size_t(std::max<int64_t>(n, 1)));
-    dev_points_.reserve(size_t(std::max<int64_t>(n, 1)));
+    host_points_.reserve(size_t(kPointHeader + n));
+    dev_points_.reserve(size_t(kPointHeader + n));
     // Converted into pinned memory and copied in chunks: each chunk's copy overlaps the
-    // conversion of the next (upload_ms starts with the first copy).
+    // conversion of the next (upload_ms starts with the first copy). The header row (the
+    // point count, for the in-graph pillarizer) travels with the first chunk: no copy of its own.
     float4* hp = host_points_.data();
+    const int32_t count = int32_t(n);
+    std::memcpy(&hp[0].x, &count, sizeof count);
     constexpr int64_t kUploadChunk = 8192;
-    for (int64_t c0 = 0; c0 < n; c0 += kUploadChunk) {
+    for (int64_t c0 = 0; c0 < n || (c0 == 0 && in_graph); c0 += kUploadChunk) {
       const int64_t c1 = std::min(n, c0 + kUploadChunk);
       for (int64_t i = c0; i < c1; ++i)
-        hp[i] = make_float4(points[i].x, points[i].y, points[i].z, points[i].intensity);
+        hp[kPointHeader + i] = make_float4(points[i].x, points[i].y, points[i].z, points[i].intensity);
       if (c0 == 0) record(0);
-      SCATTERCONV_CUDA_CHECK(cudaMemcpyAsync(dev_points_.data() + c0, hp + c0, sizeof(float4) * size_t(c1 - c0),
-                                             cudaMemcpyHostToDevice, s));
+      const int64_t r0 = c0 == 0 ? 0 : kPointHeader + c0;  // rows of the buffers
+      SCATTERCONV_CUDA_CHECK(cudaMemcpyAsync(dev_points_.data() + r0, hp + r0,
+                                             sizeof(float4) * size_t(kPointHeader + c1 - r0), cudaMemcpyHostToDevice,
+                                             s));
     }
-    if (n == 0) record(0);
+    if (n == 0 && !in_graph) record(0);
     if (in_graph) {
-      *n_host_.data() = int32_t(n);
-      SCATTERCONV_CUDA_CHECK(cudaMemcpyAsync(n_dev_.data(), n_host_.data(), sizeof(int32_t), cudaMemcpyHostToDevice, s));
       record(1);
       record(2);
       set_min_logit(score_threshold);
@@ -584,7 +595,7 @@ class NetworkGpu final : public NetworkGpuBase {
     } else {
       record(1);
       if (!pillarizer_) pillarizer_ = std::make_unique<gpu::PillarizerCuda>(pcfg_);
-      pillarizer_->run(dev_points_.data(), int(n), dpillars_, s);  // synchronises once itself
+      pillarizer_->run(dev_point_rows(), int(n), dpillars_, s);  // synchronises once itself
       last_stats_ = dpillars_.stats;
       const int64_t p = dpillars_.num_pillars();
       const int64_t used = last_stats_.points_used;
@@ -783,8 +794,8 @@ class NetworkGpu final : public NetworkGpuBase {
     pil_coords_.reserve(size_t(2 * cap));
     pil_offsets_.reserve(size_t(cap + 1));
     pt_features_.reserve(size_t(max_points()) * kPointFeatures);
-    host_points_.reserve(1 << 16);
-    dev_points_.reserve(1 << 16);
+    host_points_.reserve(kPointHeader + (1 << 16));
+    dev_points_.reserve(kPointHeader + (1 << 16));
     min_logit_dev_.reserve(1);
     min_logit_host_.reserve(1);
     counts_host_.reserve(size_t(kNeeded + n_sites_));
@@ -846,6 +857,14 @@ class NetworkGpu final : public NetworkGpuBase {
   }
 
   bool speculative() const { return opt_.graph && !dense() && opt_.speculative_capacities; }
+  // An upsample of stride 1 (kernel 1 x 1: check_layers) keeps every site where it is: its
+  // output sites are its block's, in the same order. It runs as a 1x1 submanifold conv on the
+  // block's index (the same products; no site pass: a mark kernel and a compaction less a
+  // frame), and the concat reads that index.
+  bool identity_upsample(size_t b) const {
+    const auto& q = L_.upsamples[b].params;
+    return q.stride[0] == 1 && q.stride[1] == 1;
+  }
   bool overlap() const { return !dense() && opt_.overlap_upsamples; }
   void set_site_count(scu::SiteCount c) {
     ctx_->site_count = c;
@@ -987,13 +1006,12 @@ class NetworkGpu final : public NetworkGpuBase {
   void execute(cudaGraphExec_t& exec, bool with_pillarizer, int64_t host_pillars) {
     cudaStream_t s = stream_;
     mid_recorded_ = with_pillarizer && !opt_.graph;
-    // The overflow flag cleared first, beside the pillarizer's memsets, and the results for the
-    // host stored last by one kernel (publish): so that from the pillarizer's first kernel to
-    // the end the graph is a chain of kernels (with PDL, launch.cuh, each launched while the one
+    // The results for the host stored last by one kernel (publish), which also clears the
+    // overflow flag for the next frame: so that from the pillarizer's first kernel to the end
+    // the graph is a chain of kernels (with PDL, launch.cuh, each launched while the one
     // before runs). The pillarizer / network split is timed in eager mode only: in a graph
     // the event node would break that chain, and its times were refused anyway (fill_times).
     const auto body = [&] {
-      SCATTERCONV_CUDA_CHECK(cudaMemsetAsync(frame_counts_.data() + kOverflow, 0, sizeof(int32_t), s));
       if (with_pillarizer) {
         pillarize();
         if (!opt_.graph) SCATTERCONV_CUDA_CHECK(cudaEventRecord(ev_mid_, s));
@@ -1045,8 +1063,8 @@ class NetworkGpu final : public NetworkGpuBase {
       graph_points_ = nullptr;
     }
     const size_t c = size_t(cap), cells = size_t(geometry_.nx) * geometry_.ny, pillars = size_t(pcfg_.max_pillars);
-    dev_points_.reserve(c);
-    host_points_.reserve(c);
+    dev_points_.reserve(kPointHeader + c);
+    host_points_.reserve(kPointHeader + c);
     for (auto* b : {&cell_of_, &sorted_index_, &iota_, &rank_}) b->reserve(c);
     keys_.reserve(c);
     sorted_keys_.reserve(c);
@@ -1057,8 +1075,6 @@ class NetworkGpu final : public NetworkGpuBase {
     pillar_index_.shape(1, geometry_.ny, geometry_.nx);
     pcounts_.reserve(pillars + kStatCount);  // the kept counts, then the stats: one memset
     run_start_.reserve(pillars);
-    n_host_.reserve(1);
-    n_dev_.reserve(1);
     pstats_host_.reserve(kStatCount);
     pstats_host_dev_ = device_view(pstats_host_.data());
     // The scans' states: a tile count each, fixed here (the admission's grows with the points).
@@ -1081,7 +1097,7 @@ class NetworkGpu final : public NetworkGpuBase {
     return bits;
   }
 
-  // The in-graph pillarizer on dev_points_ (n_dev_ points): writes the staged pillars, the
+  // The in-graph pillarizer on dev_point_rows() (dev_point_count() of them): writes the staged pillars, the
   // pillar count (the network's input count) and the stats; no synchronisation.
   void pillarize() {
     cudaStream_t s = stream_;
@@ -1093,7 +1109,7 @@ class NetworkGpu final : public NetworkGpuBase {
     const bool pdl = ctx_->programmatic();
     SCATTERCONV_CUDA_CHECK(cudaMemsetAsync(pcount, 0, sizeof(int32_t) * size_t(max_pillars + kStatCount), s));
     scu::detail::launch_kernel(pdl, points_cells_kernel, blocks_for(cap), kThreads, 0, s, "points_cells_kernel",
-                               dev_points_.data(), n_dev_.data(), cap, geometry_, cell_of_.data(), first_.data(),
+                               dev_point_rows(), dev_point_count(), cap, geometry_, cell_of_.data(), first_.data(),
                                stats);
     scu::detail::scan_apply(admit_scan_, cap,
                             AdmitOp{cell_of_.data(), first_.data(), max_pillars, admitted_.data(), stats}, s, pdl);
@@ -1115,7 +1131,7 @@ class NetworkGpu final : public NetworkGpuBase {
     scu::detail::scan_apply(offsets_scan_, max_pillars, OffsetsOp{pcount, max_pillars, pil_offsets_.data(), stats}, s,
                             pdl);
     scu::detail::launch_kernel(pdl, gpu::kernels::features, gpu::kernels::features_blocks(max_pillars), 256, 0, s,
-                               "features", dev_points_.data(), sorted_index_.data(), run_start_.data(), pcount,
+                               "features", dev_point_rows(), sorted_index_.data(), run_start_.data(), pcount,
                                pil_offsets_.data(), pil_coords_.data(), max_pillars, geometry_,
                                pcfg_.use_intensity ? pcfg_.intensity_scale : 0.0, pt_features_.data());
   }
@@ -1207,18 +1223,23 @@ class NetworkGpu final : public NetworkGpuBase {
         const Layer& u = ups_w_[b];
         scu::ConvOptions o;
         o.relu = u.desc->relu;
-        o.input_index = &block_index_[b];
-        o.output_index = &up_index_[b];
-        site_options(o, site);
         scu::Context* up_ctx = &ctx;
         if (overlap()) {  // fork: the upsample on the side stream, after the block (a graph branch)
           SCATTERCONV_CUDA_CHECK(cudaEventRecord(ev_fork_[b], s));
           SCATTERCONV_CUDA_CHECK(cudaStreamWaitEvent(side_stream_, ev_fork_[b], 0));
           up_ctx = side_ctx_.get();
         }
-        scu::sparse_conv_transpose2d_into(*up_ctx, *in, u.w.data(), u.b.data(), u.desc->out_channels,
-                                          u.desc->params, ups_[b], o);
-        site_seen_[size_t(site++)] = ups_[b].capacity;
+        if (identity_upsample(b)) {
+          scu::submanifold_conv2d_into(*up_ctx, *in, block_index_[b], u.w.data(), u.b.data(), u.desc->out_channels,
+                                       u.desc->params, ups_[b], o);
+        } else {
+          o.input_index = &block_index_[b];
+          o.output_index = &up_index_[b];
+          site_options(o, site);
+          scu::sparse_conv_transpose2d_into(*up_ctx, *in, u.w.data(), u.b.data(), u.desc->out_channels,
+                                            u.desc->params, ups_[b], o);
+          site_seen_[size_t(site++)] = ups_[b].capacity;
+        }
       }
       if (overlap()) {  // join before the concat
         SCATTERCONV_CUDA_CHECK(cudaEventRecord(ev_join_, side_stream_));
@@ -1228,7 +1249,7 @@ class NetworkGpu final : public NetworkGpuBase {
       std::vector<const scu::DeviceSiteIndex*> cat_ix;
       for (size_t b = 0; b < ups_.size(); ++b) {
         cat_in.push_back(&ups_[b]);
-        cat_ix.push_back(&up_index_[b]);
+        cat_ix.push_back(identity_upsample(b) ? &block_index_[b] : &up_index_[b]);
       }
       scu::ConcatOptions co;
       site_options(co, site);
@@ -1314,6 +1335,7 @@ class NetworkGpu final : public NetworkGpuBase {
       a.dst[2] = pstats_host_dev_;
       a.words[2] = kStatCount;
     }
+    a.clear = frame_counts_.data() + kOverflow;
     scu::detail::launch_kernel(ctx_->programmatic(), publish_kernel, 1, 256, 0, stream_, "publish_kernel", a);
   }
 
@@ -1409,8 +1431,8 @@ class NetworkGpu final : public NetworkGpuBase {
   gpu::kernels::Geometry geometry_{};
   int64_t point_capacity_ = 0;
   cudaGraphExec_t graph_points_ = nullptr;  // pillarizer + network (detect); graph_exec_: network (run)
-  scu::PinnedBuffer<int32_t> n_host_, pstats_host_;
-  scu::DeviceBuffer<int32_t> n_dev_, cell_of_, first_, admitted_, sorted_index_, iota_, rank_, pcounts_,
+  scu::PinnedBuffer<int32_t> pstats_host_;
+  scu::DeviceBuffer<int32_t> cell_of_, first_, admitted_, sorted_index_, iota_, rank_, pcounts_,
       run_start_;  // pcounts_: max_pillars kept counts, then the kStatCount stats
   // Each cell's pillar (NumberOp): the site index of the network's input after the in-graph
   // pillarizer, read by block 1's sparse conv (forward's pillar_index).
@@ -1432,8 +1454,13 @@ class NetworkGpu final : public NetworkGpuBase {
   // staged input (fixed addresses)
   scu::DeviceBuffer<int32_t> pil_coords_, pil_offsets_;
   scu::DeviceBuffer<float> pt_features_;
+  // The frame's points, host (pinned) and device: a header row (x: the point count as int32
+  // bits), then the points (x, y, z, intensity).
+  static constexpr int64_t kPointHeader = 1;
   scu::PinnedBuffer<float4> host_points_;
   scu::DeviceBuffer<float4> dev_points_;
+  float4* dev_point_rows() { return dev_points_.data() + kPointHeader; }
+  const int32_t* dev_point_count() { return reinterpret_cast<const int32_t*>(dev_points_.data()); }
   scu::PinnedBuffer<int32_t> pillar_count_host_, counts_host_;
   scu::PinnedBuffer<double> min_logit_host_;  // = *min_logit_dev_ (set_min_logit)
   scu::DeviceBuffer<double> min_logit_dev_;

@@ -148,7 +148,8 @@ class CudaNetwork {
   // capacities and recaptured the graph first). 0 in eager mode.
   int64_t capacity_regrows() const;
   // The output capacities the graph is (or will next be) captured with, in forward order: per
-  // block its sparse convs, then its upsample; last the concat. Before the first frame, and
+  // block its sparse convs, then its upsample unless its stride is 1 (it keeps the block's
+  // sites); last the concat. Before the first frame, and
   // without speculative capacities, these are the bounds.
   std::vector<int64_t> site_capacities() const;
   int64_t last_head_sites() const;  // head sites of the last frame
