@@ -24,6 +24,7 @@
 #include <cstdio>
 #include <functional>
 #include <map>
+#include <memory>
 #include <random>
 #include <set>
 #include <string>
@@ -459,6 +460,65 @@ struct SparseBackbone {
   // capped graph variant sets them from an exact pass, as the detector's network does.
   int64_t cap_block[3] = {-1, -1, -1}, cap_up[3] = {-1, -1, -1}, cap_cat = -1;
   scu::DeviceBuffer<int32_t> overflow{1};
+  // Sites ahead (the `-ahead` rows): every site pass on a second Context's stream, forked at
+  // the start, an event after each; each products half waits for its own layer's pass only
+  // (sparse_conv2d_sites / _products, docs/cuda.md "Site passes ahead of the products").
+  bool ahead = false;
+  cudaStream_t sites_stream = nullptr;
+  std::unique_ptr<scu::Context> sites;
+  cudaEvent_t ev_fork = nullptr, ev_site[7] = {};
+  scu::DeviceSiteIndex up_index[3];
+
+  void enable_ahead() {
+    ahead = true;
+    SCATTERCONV_CUDA_CHECK(cudaStreamCreateWithFlags(&sites_stream, cudaStreamNonBlocking));
+    sites = std::make_unique<scu::Context>(sites_stream);
+    sites->site_count = ctx.site_count;
+    sites->programmatic_launch = ctx.programmatic_launch;
+    SCATTERCONV_CUDA_CHECK(cudaEventCreateWithFlags(&ev_fork, cudaEventDisableTiming));
+    for (auto& e : ev_site) SCATTERCONV_CUDA_CHECK(cudaEventCreateWithFlags(&e, cudaEventDisableTiming));
+  }
+  ~SparseBackbone() {
+    for (auto& e : ev_site)
+      if (e) cudaEventDestroy(e);
+    if (ev_fork) cudaEventDestroy(ev_fork);
+    sites.reset();
+    if (sites_stream) cudaStreamDestroy(sites_stream);
+  }
+  SparseBackbone(const SparseBackbone&) = delete;
+  SparseBackbone& operator=(const SparseBackbone&) = delete;
+
+  // The site passes of run(), in its order, on the sites stream.
+  void site_passes() {
+    SCATTERCONV_CUDA_CHECK(cudaEventRecord(ev_fork, g_stream));
+    SCATTERCONV_CUDA_CHECK(cudaStreamWaitEvent(sites_stream, ev_fork, 0));
+    const scu::DeviceSparseTensor<T>* x = &in;
+    size_t li = 0;
+    size_t first[3];
+    for (int blk = 0; blk < 3; ++blk) {
+      scu::ConvOptions oc;
+      oc.input_index = blk > 0 ? &index[blk - 1] : nullptr;
+      oc.output_index = &index[blk];
+      if (cap_block[blk] >= 0) oc.max_output_sites = cap_block[blk], oc.overflow = overflow.data();
+      scu::sparse_conv2d_sites(*sites, *x, L[li].cout, params_of(L[li]), act[li], oc);
+      SCATTERCONV_CUDA_CHECK(cudaEventRecord(ev_site[blk], sites_stream));
+      x = &act[li];
+      first[blk] = li;
+      do ++li; while (L[li].kind == 1);
+    }
+    for (int u = 0; u < 3; ++u, ++li) {
+      scu::ConvOptions o;
+      o.input_index = &index[u];
+      o.output_index = &up_index[u];
+      if (cap_up[u] >= 0) o.max_output_sites = cap_up[u], o.overflow = overflow.data();
+      scu::sparse_conv_transpose2d_sites(*sites, act[first[u]], 128, params_of(L[li]), up[u], o);
+      SCATTERCONV_CUDA_CHECK(cudaEventRecord(ev_site[3 + u], sites_stream));
+    }
+    scu::ConcatOptions co;
+    if (cap_cat >= 0) co.max_output_sites = cap_cat, co.overflow = overflow.data();
+    scu::sparse_concat_sites<T>(*sites, {&up[0], &up[1], &up[2]}, cat, cat_index, {}, co);
+    SCATTERCONV_CUDA_CHECK(cudaEventRecord(ev_site[6], sites_stream));
+  }
 
   explicit SparseBackbone(const sc::SparseTensor<float>& host) : act(L.size()) {
     for (size_t i = 0; i < L.size(); ++i) {
@@ -475,6 +535,7 @@ struct SparseBackbone {
       if (ev) SCATTERCONV_CUDA_CHECK(cudaEventRecord((*ev)[k], g_stream));
     };
     mark(0);
+    if (ahead) site_passes();
     const scu::DeviceSparseTensor<T>* x = &in;
     size_t li = 0;
     const scu::DeviceSparseTensor<T>* block_out[3];
@@ -485,7 +546,12 @@ struct SparseBackbone {
       o.output_index = &index[blk];
       scu::ConvOptions oc = o;
       if (cap_block[blk] >= 0) oc.max_output_sites = cap_block[blk], oc.overflow = overflow.data();
-      scu::sparse_conv2d_into(ctx, *x, w[li].get(), b[li].get(), L[li].cout, params_of(L[li]), act[li], oc);
+      if (ahead) {
+        SCATTERCONV_CUDA_CHECK(cudaStreamWaitEvent(g_stream, ev_site[blk], 0));
+        scu::sparse_conv2d_products(ctx, *x, w[li].get(), b[li].get(), L[li].cout, params_of(L[li]), act[li], oc);
+      } else {
+        scu::sparse_conv2d_into(ctx, *x, w[li].get(), b[li].get(), L[li].cout, params_of(L[li]), act[li], oc);
+      }
       x = &act[li];
       mark(++li);
       while (L[li].kind == 1) {
@@ -502,12 +568,24 @@ struct SparseBackbone {
       o.relu = true;
       o.input_index = &index[u];
       if (cap_up[u] >= 0) o.max_output_sites = cap_up[u], o.overflow = overflow.data();
-      scu::sparse_conv_transpose2d_into(ctx, *block_out[u], w[li].get(), b[li].get(), 128, params_of(L[li]), up[u], o);
+      if (ahead) {
+        o.output_index = &up_index[u];
+        SCATTERCONV_CUDA_CHECK(cudaStreamWaitEvent(g_stream, ev_site[3 + u], 0));
+        scu::sparse_conv_transpose2d_products(ctx, *block_out[u], w[li].get(), b[li].get(), 128, params_of(L[li]),
+                                              up[u], o);
+      } else {
+        scu::sparse_conv_transpose2d_into(ctx, *block_out[u], w[li].get(), b[li].get(), 128, params_of(L[li]), up[u], o);
+      }
       mark(li + 1);
     }
-    scu::ConcatOptions co;
-    if (cap_cat >= 0) co.max_output_sites = cap_cat, co.overflow = overflow.data();
-    scu::sparse_concat_into<T>(ctx, {&up[0], &up[1], &up[2]}, cat, &cat_index, {}, co);
+    if (ahead) {  // the sites stream's last pass: this wait joins it
+      SCATTERCONV_CUDA_CHECK(cudaStreamWaitEvent(g_stream, ev_site[6], 0));
+      scu::sparse_concat_features<T>(ctx, {&up[0], &up[1], &up[2]}, cat, cat_index, {});
+    } else {
+      scu::ConcatOptions co;
+      if (cap_cat >= 0) co.max_output_sites = cap_cat, co.overflow = overflow.data();
+      scu::sparse_concat_into<T>(ctx, {&up[0], &up[1], &up[2]}, cat, &cat_index, {}, co);
+    }
     mark(li + 1);
     scu::ConvOptions o;
     scu::submanifold_conv2d_into(ctx, cat, cat_index, w[li].get(), b[li].get(), 420, params_of(L[li]), head, o);
@@ -519,11 +597,12 @@ template <class T>
 // pdl true: the kernels launched with PDL (cuda::Context::programmatic_launch, off by default),
 // to measure what it gives.
 void bench_sparse_backbone(benchmark::State& state, bool uniform, bool graph, bool capped = false,
-                           bool pdl = false) {
+                           bool pdl = false, bool ahead = false) {
   const bool half = std::is_same<T, __half>::value;
   SparseBackbone<T> net(scene(64, uniform));
   net.ctx.site_count = scu::SiteCount::device;
   net.ctx.programmatic_launch = pdl;
+  if (ahead) net.enable_ahead();
   net.run();
   SCATTERCONV_CUDA_CHECK(cudaStreamSynchronize(g_stream));
   if (capped) {  // capacities of 1.25 x the sites + 64, in 256s (the detector network's rule)
@@ -643,7 +722,8 @@ void bench_sparse_backbone(benchmark::State& state, bool uniform, bool graph, bo
   }
   report(state,
          std::string("backbone sparse ") + type_name<T>() + (uniform ? " uniform" : " lidar") +
-             (graph ? (capped ? " graph capped" : " graph") : " eager") + (pdl ? " PDL" : ""),
+             (graph ? (capped ? " graph capped" : " graph") : " eager") + (pdl ? " PDL" : "") +
+             (ahead ? " sites ahead" : ""),
          us, flops, bytes, half);
 }
 
@@ -964,6 +1044,10 @@ void register_all() {
       if (graph) {
         reg("backbone/sparse/fp32/" + sfx + "-capped", [=](benchmark::State& s) { bench_sparse_backbone<float>(s, uniform, true, true); });
         reg("backbone/sparse/fp16/" + sfx + "-capped", [=](benchmark::State& s) { bench_sparse_backbone<__half>(s, uniform, true, true); });
+        reg("backbone/sparse/fp32/" + sfx + "-capped-ahead",
+            [=](benchmark::State& s) { bench_sparse_backbone<float>(s, uniform, true, true, false, true); });
+        reg("backbone/sparse/fp16/" + sfx + "-capped-ahead",
+            [=](benchmark::State& s) { bench_sparse_backbone<__half>(s, uniform, true, true, false, true); });
         if (!uniform) {
           reg("backbone/sparse/fp32/" + sfx + "-capped-pdl",
               [=](benchmark::State& s) { bench_sparse_backbone<float>(s, uniform, true, true, true); });

@@ -617,6 +617,114 @@ TEMPLATE_TEST_CASE("sparse concat matches the CPU", "[cuda]", float, __half) {
   }
 }
 
+// Holds a stream for about `cycles` clock ticks: what runs behind it is late, so a missing wait
+// on it shows.
+__global__ void spin_kernel(long long cycles) {
+  const long long t0 = clock64();
+  while (clock64() - t0 < cycles) {
+  }
+}
+
+TEMPLATE_TEST_CASE("site passes apart, on a second context's stream ahead of the products, give the CPU's outputs",
+                   "[cuda]", float, __half) {
+  // A chain as the detector's: a stride-2 sparse conv, a submanifold conv on its sites, a 2x2
+  // s2 transposed conv back to the input grid, the concat of that with the input. Every site
+  // pass on `sites` (its own stream), each products half on `ctx`, waiting on an event after its
+  // own pass only: the sites stream runs the whole chain's passes before any product is made.
+  cudaStream_t s_main = nullptr, s_sites = nullptr;
+  SCATTERCONV_CUDA_CHECK(cudaStreamCreateWithFlags(&s_main, cudaStreamNonBlocking));
+  SCATTERCONV_CUDA_CHECK(cudaStreamCreateWithFlags(&s_sites, cudaStreamNonBlocking));
+  cudaEvent_t ev[3];
+  for (auto& e : ev) SCATTERCONV_CUDA_CHECK(cudaEventCreateWithFlags(&e, cudaEventDisableTiming));
+  {
+    scu::Context ctx(s_main), sites(s_sites);
+    constexpr bool half = std::is_same<TestType, __half>::value;
+    auto in = random_tensor(2, 30, 26, 16, 0.15);
+    auto w1 = random_vector(9 * 16 * 24), w2 = random_vector(9 * 24 * 24), w3 = random_vector(4 * 24 * 16),
+         b = random_vector(24);
+    if (half)
+      for (auto* v : {&in.features, &w1, &w2, &w3, &b}) round_to_half(*v);
+    Conv2dParams down, sub, up;
+    down.stride = {2, 2};
+    down.padding = {1, 1};
+    sub.padding = {1, 1};
+    up.kernel = up.stride = {2, 2};
+    auto rmid = sc::cpu::sparse_conv2d(in, w1.data(), b.data(), 24, down, true);
+    if (half) round_to_half(rmid.features);
+    auto rsub = sc::cpu::submanifold_conv2d(rmid, w2.data(), b.data(), 24, sub, true);
+    if (half) round_to_half(rsub.features);
+    auto rup = sc::cpu::sparse_conv_transpose2d(rsub, w3.data(), b.data(), 16, up, false);
+    if (half) round_to_half(rup.features);
+    const auto rcat = sc::sparse_concat<float>({&rup, &in});
+    const DeviceArray<TestType> dw1(w1), dw2(w2), dw3(w3), db(b);
+    for (auto count : {scu::SiteCount::host, scu::SiteCount::device}) {
+      INFO("count " << (count == scu::SiteCount::host ? "host" : "device"));
+      ctx.site_count = sites.site_count = count;
+      auto din = scu::to_device(ctx, convert<TestType>(in));
+      scu::DeviceSiteIndex iin, imid, iup, icat;
+      scu::build_site_index(ctx, din, iin);
+      SCATTERCONV_CUDA_CHECK(cudaStreamSynchronize(s_main));
+      scu::DeviceSparseTensor<TestType> mid, subt, upt, cat;
+      scu::ConvOptions o1, o2;
+      o1.relu = o2.relu = true;
+      o1.input_index = &iin;
+      o1.output_index = &imid;
+      o2.input_index = &imid;
+      o2.output_index = &iup;
+      o2.relu = false;
+      for (int run = 0; run < 2; ++run) {  // the second run on poisoned outputs and indices
+        if (run == 1) {
+          for (auto* t : {&mid, &subt, &upt, &cat}) poison(*t);
+          for (auto* ix : {&imid, &iup, &icat})
+            SCATTERCONV_CUDA_CHECK(cudaMemset(ix->grid.data(), 0x5A, sizeof(int32_t) * size_t(ix->cells())));
+          SCATTERCONV_CUDA_CHECK(cudaDeviceSynchronize());  // the memsets are on the legacy stream
+        }
+        // With device counts nothing synchronises: the site passes start ~1 ms late, so a
+        // products half that did not wait for its pass would read the poisoned sites.
+        if (count == scu::SiteCount::device) {
+          spin_kernel<<<1, 1, 0, s_sites>>>(2000000);
+          SCATTERCONV_CUDA_CHECK(cudaGetLastError());
+        }
+        scu::sparse_conv2d_sites(sites, din, 24, down, mid, o1);
+        SCATTERCONV_CUDA_CHECK(cudaEventRecord(ev[0], s_sites));
+        scu::sparse_conv_transpose2d_sites(sites, mid, 16, up, upt, o2);
+        SCATTERCONV_CUDA_CHECK(cudaEventRecord(ev[1], s_sites));
+        scu::sparse_concat_sites<TestType>(sites, {&upt, &din}, cat, icat, {&iup, &iin});
+        SCATTERCONV_CUDA_CHECK(cudaEventRecord(ev[2], s_sites));
+        SCATTERCONV_CUDA_CHECK(cudaStreamWaitEvent(s_main, ev[0], 0));
+        scu::sparse_conv2d_products(ctx, din, dw1.get(), db.get(), 24, down, mid, o1);
+        scu::submanifold_conv2d_into(ctx, mid, imid, dw2.get(), db.get(), 24, sub, subt, o1);
+        SCATTERCONV_CUDA_CHECK(cudaStreamWaitEvent(s_main, ev[1], 0));
+        // The products' input is the submanifold conv's output: the sites the pass read (mid's).
+        scu::sparse_conv_transpose2d_products(ctx, subt, dw3.get(), db.get(), 16, up, upt, o2);
+        SCATTERCONV_CUDA_CHECK(cudaStreamWaitEvent(s_main, ev[2], 0));
+        scu::sparse_concat_features<TestType>(ctx, {&upt, &din}, cat, icat, {&iup, &iin});
+        SCATTERCONV_CUDA_CHECK(cudaStreamSynchronize(s_main));
+        INFO("run " << run);
+        check_same(scu::to_host(ctx, subt), rsub);
+        check_same(scu::to_host(ctx, upt), rup);
+        auto hcat = rcat;
+        if (half) round_to_half(hcat.features);
+        check_same(scu::to_host(ctx, cat), hcat);
+        CHECK(download_index(icat) == expected_index(rcat, rcat.num_sites()));
+      }
+      // The products half refuses an output its site pass did not make, and a missing index.
+      scu::DeviceSparseTensor<TestType> fresh;
+      CHECK_THROWS_WITH(scu::sparse_conv2d_products(ctx, din, dw1.get(), db.get(), 24, down, fresh, o1),
+                        Catch::Contains("run the site pass first"));
+      scu::ConvOptions no_index = o1;
+      no_index.output_index = nullptr;
+      CHECK_THROWS_WITH(scu::sparse_conv2d_products(ctx, din, dw1.get(), db.get(), 24, down, mid, no_index),
+                        Catch::Contains("output_index is null"));
+      CHECK_THROWS_WITH(scu::sparse_concat_features<TestType>(ctx, {&upt, &din}, fresh, icat, {&iup, &iin}),
+                        Catch::Contains("run sparse_concat_sites first"));
+    }
+  }
+  for (auto& e : ev) cudaEventDestroy(e);
+  cudaStreamDestroy(s_sites);
+  cudaStreamDestroy(s_main);
+}
+
 TEST_CASE("cuda operators reject bad input like the CPU", "[cuda]") {
   scu::Context ctx;
   const auto in = random_tensor(1, 12, 12, 4, 0.2);

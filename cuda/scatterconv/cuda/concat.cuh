@@ -91,26 +91,23 @@ struct ConcatOptions {
   int32_t* needed_sites = nullptr;
 };
 
-// input_indices: optional, one per input (each describing that input's sites); built into the
-// context's workspace where null. With every input's index given, the output sites come from
-// one kernel reading them (Context::concat_sites_from_indices), else from a mark kernel per
-// input and the scan. output_index, when given, receives the output's index (it must not be
-// one of input_indices).
+namespace detail {
+
+// The checks and the gather's channel layout shared by the concat and its two halves.
 template <class T>
-void sparse_concat_into(Context& ctx, const std::vector<const DeviceSparseTensor<T>*>& inputs,
-                        DeviceSparseTensor<T>& out, DeviceSiteIndex* output_index = nullptr,
-                        const std::vector<const DeviceSiteIndex*>& input_indices = {},
-                        const ConcatOptions& options = {}) {
-  constexpr const char* op = "cuda::sparse_concat";
+ConcatArgs<T> concat_layout(Context& ctx, const char* op,
+                            const std::vector<const DeviceSparseTensor<T>*>& inputs,
+                            const DeviceSparseTensor<T>& out,
+                            const std::vector<const DeviceSiteIndex*>& input_indices,
+                            const DeviceSiteIndex& index) {
   using scatterconv::detail::fail;
   if (inputs.empty()) fail(op, "inputs is empty");
-  if (inputs.size() > size_t(detail::kMaxConcatInputs))
-    fail(op, inputs.size(), " inputs; at most ", detail::kMaxConcatInputs);
+  if (inputs.size() > size_t(kMaxConcatInputs))
+    fail(op, inputs.size(), " inputs; at most ", kMaxConcatInputs);
   if (!input_indices.empty() && input_indices.size() != inputs.size())
     fail(op, "input_indices has ", input_indices.size(), " entries for ", inputs.size(), " inputs");
-  detail::ConcatArgs<T> a{};
+  ConcatArgs<T> a{};
   a.n = int(inputs.size());
-  int64_t cap = 0;
   for (size_t i = 0; i < inputs.size(); ++i) {
     if (!inputs[i]) fail(op, "inputs[", i, "] is null");
     const auto& t = *inputs[i];
@@ -124,38 +121,57 @@ void sparse_concat_into(Context& ctx, const std::vector<const DeviceSparseTensor
     if (ctx.validate_inputs) validate_on_host(ctx, t, op, "inputs[i]");
     a.channels[i] = t.channels;
     a.offset[i + 1] = a.offset[i] + t.channels;
-    cap += t.rows();
   }
   const auto& f = *inputs[0];
-  const int64_t cells = int64_t(f.batch) * f.height * f.width;
-  detail::check_cells(op, cells);
-  a.total = a.offset[a.n];
-  out.shape(f.batch, f.height, f.width, a.total,
-            detail::capped_capacity(ctx, op, std::min(cap, cells), options.max_output_sites,
-                                    options.overflow));
-  DeviceSiteIndex& index = output_index ? *output_index : ctx.ws.out_index;
-  bool all_indices = !input_indices.empty();
+  check_cells(op, int64_t(f.batch) * f.height * f.width);
   for (size_t i = 0; i < input_indices.size(); ++i) {
     const DeviceSiteIndex* ix = input_indices[i];
     if (ix && (ix->batch != f.batch || ix->height != f.height || ix->width != f.width))
       fail(op, "input_indices[", i, "] does not match the grid");
     if (ix == &index) fail(op, "input_indices[", i, "] must not be the output index");
-    all_indices &= ix != nullptr;
   }
+  a.total = a.offset[a.n];
+  a.height = f.height;
+  a.width = f.width;
+  return a;
+}
+
+// The site pass: out shaped, its coords and count and `index` from the inputs' sites (their
+// features are not read).
+template <class T>
+void concat_sites(Context& ctx, const char* op, const std::vector<const DeviceSparseTensor<T>*>& inputs,
+                  DeviceSparseTensor<T>& out, DeviceSiteIndex& index,
+                  const std::vector<const DeviceSiteIndex*>& input_indices,
+                  const ConcatOptions& options, int total) {
+  const auto& f = *inputs[0];
+  const int64_t cells = int64_t(f.batch) * f.height * f.width;
+  int64_t cap = 0;
+  for (const auto* t : inputs) cap += t->rows();
+  out.shape(f.batch, f.height, f.width, total,
+            capped_capacity(ctx, op, std::min(cap, cells), options.max_output_sites, options.overflow));
+  bool all_indices = !input_indices.empty();
+  for (const DeviceSiteIndex* ix : input_indices) all_indices &= ix != nullptr;
   index.shape(f.batch, f.height, f.width);
   int64_t sites = 0;
   if (all_indices && ctx.concat_sites_from_indices) {  // one kernel: the union of the inputs' indices
-    detail::UnionCells u{};
+    UnionCells u{};
     u.n = int(inputs.size());
     for (size_t i = 0; i < inputs.size(); ++i) u.grid[i] = input_indices[i]->grid.data();
-    sites = detail::compact_sites(ctx, u, index, out, options.overflow, options.needed_sites);
+    sites = compact_sites(ctx, u, index, out, options.overflow, options.needed_sites);
   } else {  // a mark kernel per input, then the scan
-    detail::begin_marks(ctx, cells);
+    begin_marks(ctx, cells);
     TapGeometry same{1, 1, 1, 1, 0, 0, 1, 1, f.height, f.width, ConvDirection::forward};
-    for (const auto* t : inputs) detail::mark_reached(ctx, *t, same);
-    sites = detail::finish_marks(ctx, index, out, options.overflow, options.needed_sites);
+    for (const auto* t : inputs) mark_reached(ctx, *t, same);
+    sites = finish_marks(ctx, index, out, options.overflow, options.needed_sites);
   }
-  detail::check_fits(op, sites, out.capacity, options.max_output_sites, options.overflow);
+  check_fits(op, sites, out.capacity, options.max_output_sites, options.overflow);
+}
+
+// The features: one gather through each input's index (built into the workspace where not given).
+template <class T>
+void concat_gather(Context& ctx, const std::vector<const DeviceSparseTensor<T>*>& inputs,
+                   DeviceSparseTensor<T>& out, const std::vector<const DeviceSiteIndex*>& input_indices,
+                   ConcatArgs<T> a) {
   while (ctx.ws.extra_index.size() < inputs.size())
     ctx.ws.extra_index.push_back(std::make_unique<DeviceSiteIndex>());
   for (size_t i = 0; i < inputs.size(); ++i) {
@@ -169,20 +185,67 @@ void sparse_concat_into(Context& ctx, const std::vector<const DeviceSparseTensor
   }
   a.coords = out.coords.data();
   a.count = out.count.data();
-  a.height = f.height;
-  a.width = f.width;
   a.out = out.features.data();
   const int64_t rows = out.rows();
   if (rows == 0) return;
-  if (detail::concat_vectorizable(a)) {
-    detail::launch_kernel(ctx.programmatic(), detail::concat_gather_vec_kernel<T>,
-                          detail::blocks_for(rows * (a.total / int(16 / sizeof(T)))),
-                          detail::kThreads, 0, ctx.stream(), "concat_gather_vec_kernel", a, rows);
+  if (concat_vectorizable(a)) {
+    launch_kernel(ctx.programmatic(), concat_gather_vec_kernel<T>,
+                  blocks_for(rows * (a.total / int(16 / sizeof(T)))), kThreads, 0, ctx.stream(),
+                  "concat_gather_vec_kernel", a, rows);
     return;
   }
-  detail::launch_kernel(ctx.programmatic(), detail::concat_gather_kernel<T>,
-                        detail::blocks_for(rows * a.total), detail::kThreads, 0, ctx.stream(),
-                        "concat_gather_kernel", a, rows);
+  launch_kernel(ctx.programmatic(), concat_gather_kernel<T>, blocks_for(rows * a.total), kThreads, 0,
+                ctx.stream(), "concat_gather_kernel", a, rows);
+}
+
+}  // namespace detail
+
+// input_indices: optional, one per input (each describing that input's sites); built into the
+// context's workspace where null. With every input's index given, the output sites come from
+// one kernel reading them (Context::concat_sites_from_indices), else from a mark kernel per
+// input and the scan. output_index, when given, receives the output's index (it must not be
+// one of input_indices).
+template <class T>
+void sparse_concat_into(Context& ctx, const std::vector<const DeviceSparseTensor<T>*>& inputs,
+                        DeviceSparseTensor<T>& out, DeviceSiteIndex* output_index = nullptr,
+                        const std::vector<const DeviceSiteIndex*>& input_indices = {},
+                        const ConcatOptions& options = {}) {
+  constexpr const char* op = "cuda::sparse_concat";
+  DeviceSiteIndex& index = output_index ? *output_index : ctx.ws.out_index;
+  const auto a = detail::concat_layout(ctx, op, inputs, out, input_indices, index);
+  detail::concat_sites(ctx, op, inputs, out, index, input_indices, options, a.total);
+  detail::concat_gather(ctx, inputs, out, input_indices, a);
+}
+
+// The concat's two halves apart, as sparse_conv2d_sites / _products (ops.cuh): the site pass
+// reads the inputs' sites (and indices) only, so it can run on another Context's stream ahead of
+// the inputs' features; the caller orders the streams between the halves. Both take the same
+// inputs (or tensors with the same sites), output_index (required) and input_indices.
+template <class T>
+void sparse_concat_sites(Context& ctx, const std::vector<const DeviceSparseTensor<T>*>& inputs,
+                         DeviceSparseTensor<T>& out, DeviceSiteIndex& output_index,
+                         const std::vector<const DeviceSiteIndex*>& input_indices = {},
+                         const ConcatOptions& options = {}) {
+  constexpr const char* op = "cuda::sparse_concat_sites";
+  const auto a = detail::concat_layout(ctx, op, inputs, out, input_indices, output_index);
+  detail::concat_sites(ctx, op, inputs, out, output_index, input_indices, options, a.total);
+}
+
+template <class T>
+void sparse_concat_features(Context& ctx, const std::vector<const DeviceSparseTensor<T>*>& inputs,
+                            DeviceSparseTensor<T>& out, const DeviceSiteIndex& output_index,
+                            const std::vector<const DeviceSiteIndex*>& input_indices = {}) {
+  constexpr const char* op = "cuda::sparse_concat_features";
+  using scatterconv::detail::fail;
+  const auto a = detail::concat_layout(ctx, op, inputs, out, input_indices, output_index);
+  const auto& f = *inputs[0];
+  if (out.batch != f.batch || out.height != f.height || out.width != f.width ||
+      out.channels != a.total || output_index.batch != f.batch ||
+      output_index.height != f.height || output_index.width != f.width)
+    fail(op, "output (", out.batch, " x ", out.height, " x ", out.width, " x ", out.channels,
+         ") or output_index is not what the concat's site pass makes (", f.batch, " x ",
+         f.height, " x ", f.width, " x ", a.total, "): run sparse_concat_sites first");
+  detail::concat_gather(ctx, inputs, out, input_indices, a);
 }
 
 }  // namespace scatterconv::cuda

@@ -54,10 +54,11 @@ namespace detail {
 using scatterconv::detail::fail;
 using scatterconv::detail::identity_t;
 
+// check_weight false: a site pass, which reads no weight.
 template <class T>
 void check_device_args(Context& ctx, const char* op, const DeviceSparseTensor<T>& in,
                        const T* weight, int cout, const Conv2dParams& params,
-                       const DeviceSparseTensor<T>* out) {
+                       const DeviceSparseTensor<T>* out, bool check_weight = true) {
   static_assert(is_supported_v<T>, "scatterconv::cuda operators take float or __half");
   scatterconv::detail::check_grid(op, "input", in.batch, in.height, in.width);
   if (in.channels < 1) fail(op, "input.channels = ", in.channels, " must be >= 1");
@@ -69,7 +70,7 @@ void check_device_args(Context& ctx, const char* op, const DeviceSparseTensor<T>
     fail(op, "input has ", in.rows(), " rows but no device buffers");
   if (!in.count.data()) fail(op, "input has no device count (use cuda::to_device)");
   scatterconv::detail::check_params(op, params);
-  if (weight == nullptr) fail(op, "weight is null");
+  if (check_weight && weight == nullptr) fail(op, "weight is null");
   if (cout < 1) fail(op, "out_channels = ", cout, " must be >= 1");
   if (out == &in) fail(op, "output must not be the input tensor");
   if (ctx.validate_inputs) validate_on_host(ctx, in, op);
@@ -199,28 +200,83 @@ void conv_products(Context& ctx, const DeviceSparseTensor<T>& in, const T* weigh
                     out.features.data());
 }
 
+// The output grid and tap geometry of a sparse or transposed conv, with the grids' checks.
 template <class T>
-void sparse_like_conv(Context& ctx, const char* op, const DeviceSparseTensor<T>& in,
-                      const T* weight, const T* bias, int cout, const Conv2dParams& params,
-                      DeviceSparseTensor<T>& out, const ConvOptions& opt, ConvDirection dir) {
-  check_device_args(ctx, op, in, weight, cout, params, &out);
+TapGeometry sparse_like_geometry(const char* op, const DeviceSparseTensor<T>& in,
+                                 const Conv2dParams& params, ConvDirection dir) {
   const auto grid = dir == ConvDirection::forward
                         ? conv_output_grid(in.height, in.width, params, op)
                         : conv_transpose_output_grid(in.height, in.width, params, op);
   const auto g = TapGeometry::make(params, grid[0], grid[1], dir);
   check_cells(op, int64_t(in.batch) * grid[0] * grid[1]);
   check_cells(op, int64_t(in.batch) * in.height * in.width);
+  return g;
+}
+
+// The site pass of a sparse or transposed conv: out shaped (capped capacity), its coords, count
+// and site index from in's sites. in's features are not read.
+template <class T>
+void sparse_like_sites(Context& ctx, const char* op, const DeviceSparseTensor<T>& in, int cout,
+                       const Conv2dParams& params, DeviceSparseTensor<T>& out,
+                       const ConvOptions& opt, ConvDirection dir) {
+  const auto g = sparse_like_geometry(op, in, params, dir);
   const int64_t capacity = capped_capacity(ctx, op, output_capacity(in.rows(), in.batch, g),
                                            opt.max_output_sites, opt.overflow);
-  out.shape(in.batch, grid[0], grid[1], cout, capacity);
+  out.shape(in.batch, g.out_height, g.out_width, cout, capacity);
   DeviceSiteIndex& out_index = opt.output_index ? *opt.output_index : ctx.ws.out_index;
   if (opt.input_index == &out_index) fail(op, "output_index must not be the input_index");
+  const int64_t sites = reached_sites(ctx, in, g, out, out_index, opt.overflow, opt.needed_sites);
+  check_fits(op, sites, out.capacity, opt.max_output_sites, opt.overflow);
+}
+
+// The products of a sparse or transposed conv whose output has been through its site pass.
+// out_index: the index the site pass wrote.
+template <class T>
+void sparse_like_products(Context& ctx, const char* op, const DeviceSparseTensor<T>& in,
+                          const T* weight, const T* bias, int cout, const Conv2dParams& params,
+                          DeviceSparseTensor<T>& out, const DeviceSiteIndex& out_index,
+                          const ConvOptions& opt, ConvDirection dir) {
+  const auto g = sparse_like_geometry(op, in, params, dir);
   const Path path = choose_path<T>(ctx, g, in.channels, cout, false);
   const DeviceSiteIndex* in_index =
       path == Path::tiled || path == Path::gather_gemm ? &input_index_for(ctx, in, opt, op) : nullptr;
-  const int64_t sites = reached_sites(ctx, in, g, out, out_index, opt.overflow, opt.needed_sites);
-  check_fits(op, sites, out.capacity, opt.max_output_sites, opt.overflow);
   conv_products(ctx, in, weight, bias, cout, g, out_index, in_index, path, out, opt.relu, false);
+}
+
+template <class T>
+void sparse_like_conv(Context& ctx, const char* op, const DeviceSparseTensor<T>& in,
+                      const T* weight, const T* bias, int cout, const Conv2dParams& params,
+                      DeviceSparseTensor<T>& out, const ConvOptions& opt, ConvDirection dir) {
+  check_device_args(ctx, op, in, weight, cout, params, &out);
+  sparse_like_sites(ctx, op, in, cout, params, out, opt, dir);
+  sparse_like_products(ctx, op, in, weight, bias, cout, params, out,
+                       opt.output_index ? *opt.output_index : ctx.ws.out_index, opt, dir);
+}
+
+// The products half called on its own (sparse_conv2d_products): the output must be what the
+// site pass of this layer left (its grid, channels and index), and the input must have the
+// capacity of the tensor the site pass read (the same sites).
+template <class T>
+void split_products(Context& ctx, const char* op, const DeviceSparseTensor<T>& in,
+                    const T* weight, const T* bias, int cout, const Conv2dParams& params,
+                    DeviceSparseTensor<T>& out, const ConvOptions& opt, ConvDirection dir) {
+  check_device_args(ctx, op, in, weight, cout, params, &out);
+  if (!opt.output_index)
+    fail(op, "options.output_index is null: the products read the index their site pass wrote "
+             "(give both halves the same output_index)");
+  const auto g = sparse_like_geometry(op, in, params, dir);
+  const DeviceSiteIndex& ix = *opt.output_index;
+  if (out.batch != in.batch || out.height != g.out_height || out.width != g.out_width ||
+      out.channels != cout || ix.batch != in.batch || ix.height != g.out_height ||
+      ix.width != g.out_width)
+    fail(op, "output (", out.batch, " x ", out.height, " x ", out.width, " x ", out.channels,
+         ") or its index (", ix.batch, " x ", ix.height, " x ", ix.width,
+         ") is not what this layer's site pass makes (", in.batch, " x ", g.out_height, " x ",
+         g.out_width, " x ", cout, "): run the site pass first, with the same options");
+  if (out.capacity > output_capacity(in.rows(), in.batch, g))
+    fail(op, "output capacity ", out.capacity, " exceeds the bound of input's ", in.rows(),
+         " rows: the input is not the one the site pass read");
+  sparse_like_products(ctx, op, in, weight, bias, cout, params, out, ix, opt, dir);
 }
 
 }  // namespace detail
@@ -272,6 +328,56 @@ DeviceSparseTensor<T> sparse_conv_transpose2d(Context& ctx, const DeviceSparseTe
   o.output_index = output_index;
   sparse_conv_transpose2d_into(ctx, input, weight, bias, out_channels, params, out, o);
   return out;
+}
+
+// ---- the site pass and the products apart ---------------------------------------------------
+// sparse_conv2d_into and sparse_conv_transpose2d_into are a site pass (the output's coords,
+// count and site index, from the input's sites alone: its features are not read) followed by
+// the products. The *_sites and *_products functions are those two halves, so that a caller can
+// run the site passes of later layers on another Context's stream while the products of earlier
+// layers run (in a graph, a branch: a site pass waits for the sites before it, not for features).
+// The caller orders the two streams (an event after the site pass, waited on before the
+// products); both halves take the same params and options, and options.output_index must be
+// set (the products read that index). The products' input must hold the sites the site pass
+// read (the same tensor, or one with its coords, count and capacity: a submanifold conv's output
+// of it); `output` must not be used in between. The same kernels as the fused call: the same
+// outputs. With SiteCount::host the site pass synchronises its own context's stream.
+template <class T>
+void sparse_conv2d_sites(Context& ctx, const DeviceSparseTensor<T>& input, int out_channels,
+                         const Conv2dParams& params, DeviceSparseTensor<T>& output,
+                         const ConvOptions& options = {}) {
+  constexpr const char* op = "cuda::sparse_conv2d_sites";
+  detail::check_device_args<T>(ctx, op, input, nullptr, out_channels, params, &output, false);
+  detail::sparse_like_sites(ctx, op, input, out_channels, params, output, options, ConvDirection::forward);
+}
+
+template <class T>
+void sparse_conv2d_products(Context& ctx, const DeviceSparseTensor<T>& input,
+                            const detail::identity_t<T>* weight, const detail::identity_t<T>* bias,
+                            int out_channels, const Conv2dParams& params,
+                            DeviceSparseTensor<T>& output, const ConvOptions& options) {
+  detail::split_products(ctx, "cuda::sparse_conv2d_products", input, weight, bias, out_channels,
+                         params, output, options, ConvDirection::forward);
+}
+
+template <class T>
+void sparse_conv_transpose2d_sites(Context& ctx, const DeviceSparseTensor<T>& input,
+                                   int out_channels, const Conv2dParams& params,
+                                   DeviceSparseTensor<T>& output, const ConvOptions& options = {}) {
+  constexpr const char* op = "cuda::sparse_conv_transpose2d_sites";
+  detail::check_device_args<T>(ctx, op, input, nullptr, out_channels, params, &output, false);
+  detail::sparse_like_sites(ctx, op, input, out_channels, params, output, options,
+                            ConvDirection::transposed);
+}
+
+template <class T>
+void sparse_conv_transpose2d_products(Context& ctx, const DeviceSparseTensor<T>& input,
+                                      const detail::identity_t<T>* weight,
+                                      const detail::identity_t<T>* bias, int out_channels,
+                                      const Conv2dParams& params, DeviceSparseTensor<T>& output,
+                                      const ConvOptions& options) {
+  detail::split_products(ctx, "cuda::sparse_conv_transpose2d_products", input, weight, bias,
+                         out_channels, params, output, options, ConvDirection::transposed);
 }
 
 // ---- submanifold convolution ---------------------------------------------------------------

@@ -172,6 +172,7 @@ int main(int argc, char** argv) {
       ConvAlgo algo = ConvAlgo::automatic;  // CudaNetworkOptions::conv_algo
       bool pdl = false;                     // CudaNetworkOptions::programmatic_launch
       bool concat_from_indices = true;      // CudaNetworkOptions::concat_sites_from_indices
+      bool sites_ahead = true;              // CudaNetworkOptions::sites_ahead
     };
     const auto sparse = BackboneMode::sparse, dense = BackboneMode::dense;
     const auto in_graph = PillarizerMode::in_graph, thrust = PillarizerMode::thrust;
@@ -184,6 +185,8 @@ int main(int argc, char** argv) {
                            ConvAlgo::automatic, true},
                           {"sparse graph, marked concat sites", Precision::fp16, sparse, true, in_graph, true, true,
                            false, ConvAlgo::automatic, false, false},
+                          {"sparse graph, site passes in line", Precision::fp16, sparse, true, in_graph, true, true,
+                           false, ConvAlgo::automatic, false, true, false},
                           {"sparse graph, bound capacities", Precision::fp16, sparse, true, in_graph, false},
                           {"sparse graph, thrust pillarizer", Precision::fp16, sparse, true, thrust, true},
                           {"sparse eager", Precision::fp16, sparse, false, in_graph, true},
@@ -197,6 +200,8 @@ int main(int argc, char** argv) {
                            ConvAlgo::automatic, true},
                           {"sparse graph, marked concat sites", Precision::fp32, sparse, true, in_graph, true, true,
                            false, ConvAlgo::automatic, false, false},
+                          {"sparse graph, site passes in line", Precision::fp32, sparse, true, in_graph, true, true,
+                           false, ConvAlgo::automatic, false, true, false},
                           {"sparse graph, bound capacities", Precision::fp32, sparse, true, in_graph, false},
                           {"sparse eager", Precision::fp32, sparse, false, in_graph, true},
                           {"dense graph", Precision::fp32, dense, true, in_graph, true}};
@@ -220,6 +225,7 @@ int main(int argc, char** argv) {
       o.conv_algo = m.algo;
       o.programmatic_launch = m.pdl;
       o.concat_sites_from_indices = m.concat_from_indices;
+      o.sites_ahead = m.sites_ahead;
       CudaNetwork gpu(cpu.layers(), cpu.config().pillars, o);
       device = gpu.device_name();
       HeadOutput head;
@@ -287,6 +293,7 @@ int main(int argc, char** argv) {
       r["overlap_upsamples"] = m.overlap;
       r["programmatic_launch"] = m.pdl;
       r["concat_sites_from_indices"] = m.concat_from_indices;
+      r["sites_ahead"] = m.sites_ahead;
       r["site_capacities"] = gpu.site_capacities();
       r["pillarizer"] = m.pillarizer == PillarizerMode::in_graph ? "in_graph" : "thrust";
       const auto put = [&](const char* k, const Stats& s) {

@@ -170,23 +170,26 @@ TEST_CASE("fp32: the CUDA network's head outputs equal the CPU network's", "[cud
   for (const Model* m : {&tiny_model(), &medium_model()}) {
     const auto& frames = frames_of(*m);
     for (bool graph : {true, false})
-    for (bool overlap : {false, true}) {  // the upsamples on their own stream (a graph branch)
+    for (int streams = 0; streams < 4; ++streams) {  // bit 0: the upsamples on their own stream;
+      const bool overlap = streams & 1, ahead = streams & 2;  // bit 1: the site passes on theirs
       CudaNetworkOptions o;
       o.graph = graph;
       o.overlap_upsamples = overlap;
+      o.sites_ahead = ahead;
       CudaNetwork gpu(m->layers(), m->config().pillars, o);
       for (int pass = 0; pass < 2; ++pass)
         for (const TestFrame& f : frames) {
           INFO(frame_info(*m, f) << (graph ? ", graph" : ", eager") << (overlap ? ", overlapped upsamples" : "")
-                                 << ", pass " << pass);
+                                 << (ahead ? ", sites ahead" : "") << ", pass " << pass);
           HeadOutput out = poisoned();
           CudaFrameTimes t;
           gpu.run(f.pillars, out, &t);
           const auto e = check_head(out, f.cpu, kTolFp32);
           CHECK(gpu.last_head_sites() == f.cpu.num_sites());
           if (pass == 0)
-            std::printf("fp32 %-6s %-5s%s %-12s sites %6lld: max rel error cls %.2e box %.2e dir %.2e; network %.3f ms\n",
-                        m->name.c_str(), graph ? "graph" : "eager", overlap ? " overlap" : "", f.name.c_str(),
+            std::printf("fp32 %-6s %-5s%s%s %-12s sites %6lld: max rel error cls %.2e box %.2e dir %.2e; network %.3f ms\n",
+                        m->name.c_str(), graph ? "graph" : "eager", overlap ? " overlap" : "", ahead ? " ahead" : "",
+                        f.name.c_str(),
                         (long long)out.num_sites(), e[0].worst, e[1].worst, e[2].worst, t.network_ms);
         }
       // Steady state: a third pass over the same frames allocates nothing, and (the site
@@ -205,13 +208,15 @@ TEST_CASE("fp32: the CUDA network's head outputs equal the CPU network's", "[cud
 
 TEST_CASE("fp16: the CUDA network is within the tolerance of fp16 storage", "[cuda][fp16]") {
   for (const Model* m : {&tiny_model(), &medium_model()})
-  for (bool overlap : {false, true}) {
+  for (int streams = 0; streams < 4; ++streams) {
+    const bool overlap = streams & 1, ahead = streams & 2;
     CudaNetworkOptions o;
     o.precision = Precision::fp16;
     o.overlap_upsamples = overlap;
+    o.sites_ahead = ahead;
     CudaNetwork gpu(m->layers(), m->config().pillars, o);
     for (const TestFrame& f : frames_of(*m)) {
-      INFO(frame_info(*m, f) << (overlap ? ", overlapped upsamples" : ""));
+      INFO(frame_info(*m, f) << (overlap ? ", overlapped upsamples" : "") << (ahead ? ", sites ahead" : ""));
       HeadOutput out = poisoned();
       gpu.run(f.pillars, out);
       const auto e32 = check_head(out, f.cpu, kTolFp16);
@@ -392,7 +397,9 @@ TEST_CASE("graph site capacities: shrink, overflow, regrow and rerun give eager 
       eo.graph = false;
       CudaNetwork eager(m.layers(), m.config().pillars, eo);
       std::vector<HeadOutput> wants(seq.size()), gots(seq.size());
-      for (int path = 0; path < 2; ++path) {  // 0: run(), 1: detect()
+      for (int path = 0; path < 4; ++path) {  // 0: run(), 1: detect(); 2, 3: the same with the site passes ahead
+        go.sites_ahead = path >= 2;
+        const bool run_path = path % 2 == 0;
         CudaNetwork graph(m.layers(), m.config().pillars, go);
         const std::vector<int64_t> bounds = graph.site_capacities();
         size_t capped = 1;  // the concat, the upsamples of stride > 1, the sparse convs
@@ -403,10 +410,12 @@ TEST_CASE("graph site capacities: shrink, overflow, regrow and rerun give eager 
         int64_t allocations = 0, regrows_after_large = 0, clear = 0;
         for (size_t i = 0; i < seq.size(); ++i) {
           const TestFrame& f = *seq[i];
-          INFO(frame_info(m, f) << " " << precision_name(p) << (path ? ", detect()" : ", run()") << ", frame " << i
+          INFO(frame_info(m, f) << " " << precision_name(p)
+                                << (run_path ? ", run()" : ", detect()") << (go.sites_ahead ? ", sites ahead" : "")
+                                << ", frame " << i
                                 << " of the sequence; regrows so far " << graph.capacity_regrows() << ", captures "
                                 << graph.graph_captures());
-          if (path == 0) {
+          if (run_path) {
             wants[i] = poisoned();
             gots[i] = poisoned();
             eager.run(f.pillars, wants[i]);
@@ -467,14 +476,14 @@ TEST_CASE("graph site capacities: shrink, overflow, regrow and rerun give eager 
         }
         CHECK(graph.capacity_regrows() == regrows_after_large);  // the small frame again fits
         // No capture allocates (detect() may grow its pinned host buffer of candidate records).
-        if (path == 0) CHECK(cuda_allocation_count() == allocations);
+        if (run_path) CHECK(cuda_allocation_count() == allocations);
         // The detection check must not be vacuous: a clear frame needs random score margins
         // above 3x the graph-eager difference, and the sequence has two distinct frames, so one
         // model and precision can draw none (session 5, medium-sized draws in fp16); over the
         // whole case at least one must be compared.
-        if (path == 1) {
-          std::printf("capacity detections %-6s %s: %lld clear frames compared\n", m.name.c_str(),
-                      precision_name(p), (long long)clear);
+        if (!run_path) {
+          std::printf("capacity detections %-6s %s%s: %lld clear frames compared\n", m.name.c_str(),
+                      precision_name(p), go.sites_ahead ? " sites ahead" : "", (long long)clear);
           clear_all += clear;
         }
       }
@@ -743,6 +752,7 @@ TEST_CASE("few and many candidates in turn: the early copy and the full download
 }
 
 TEST_CASE("detections after NMS are the CPU's in clear cases", "[cuda][detections]") {
+  int clear_all = 0;
   for (const Model* m : {&tiny_model(), &medium_model()}) {
     for (Precision p : {Precision::fp32, Precision::fp16}) {
       CudaNetworkOptions o;
@@ -777,9 +787,14 @@ TEST_CASE("detections after NMS are the CPU's in clear cases", "[cuda][detection
         ++compared;
       }
       std::printf("detections %-6s %s: %d clear frames compared\n", m->name.c_str(), precision_name(p), compared);
-      CHECK(clear >= 1);  // the check must not be vacuous
+      clear_all += clear;
     }
   }
+  // The check must not be vacuous. Whether a frame is clear is decided on the CPU's outputs
+  // alone (before the GPU runs), from random weights and frames, so one model and precision
+  // can draw none (tiny fp16 with seed 484693053, session 16): over the whole case at least
+  // one frame must be compared, as in the capacity case.
+  CHECK(clear_all >= 1);
 }
 
 TEST_CASE("bad input is refused with a message", "[cuda][bad]") {

@@ -489,12 +489,34 @@ class NetworkGpu final : public NetworkGpuBase {
         SCATTERCONV_CUDA_CHECK(cudaEventCreateWithFlags(&ev_join_, cudaEventDisableTiming));
         block_out_.resize(L_.blocks.size());
       }
+      if (sites_ahead()) {  // the site passes' stream and Context (no cuBLAS use: kernels only)
+        // Each pass is its block's first conv's: a later sparse conv in a block would rewrite
+        // the block's index while the block's convs read it.
+        for (size_t b = 0; b < L_.blocks.size(); ++b)
+          for (size_t li = 0; li < L_.blocks[b].size(); ++li)
+            if ((L_.blocks[b][li].kind == LayerKind::sparse_conv) != (li == 0))
+              throw std::invalid_argument("CudaNetworkOptions::sites_ahead: block " + std::to_string(b) +
+                                          " layer " + std::to_string(li) +
+                                          (li == 0 ? " is not a sparse conv" : " is a sparse conv") +
+                                          "; the site passes run ahead only where each block is one "
+                                          "sparse conv then submanifold convs");
+        SCATTERCONV_CUDA_CHECK(cudaStreamCreateWithFlags(&sites_stream_, cudaStreamNonBlocking));
+        sites_ctx_ = std::make_unique<scu::Context>(sites_stream_);
+        sites_ctx_->programmatic_launch = opt_.programmatic_launch;
+        sites_ctx_->concat_sites_from_indices = true;
+        SCATTERCONV_CUDA_CHECK(cudaEventCreateWithFlags(&ev_sites_fork_, cudaEventDisableTiming));
+        first_out_.resize(L_.blocks.size());
+      }
       upload_weights();
       n_sites_ = 1;  // the concat
       for (const auto& block : L_.blocks)
         for (const ConvLayer& l : block) n_sites_ += l.kind == LayerKind::sparse_conv;
       for (size_t b = 0; b < L_.upsamples.size(); ++b) n_sites_ += !identity_upsample(b);
       history_.assign(size_t(kCapacityWindow * n_sites_), 0);
+      if (sites_ahead()) {
+        ev_sites_.assign(size_t(n_sites_), nullptr);
+        for (auto& ev : ev_sites_) SCATTERCONV_CUDA_CHECK(cudaEventCreateWithFlags(&ev, cudaEventDisableTiming));
+      }
       reserve_buffers();
     } catch (...) {
       release();
@@ -677,6 +699,14 @@ class NetworkGpu final : public NetworkGpuBase {
     side_ctx_.reset();
     if (side_stream_) cudaStreamDestroy(side_stream_);
     side_stream_ = nullptr;
+    for (auto& ev : ev_sites_)
+      if (ev) cudaEventDestroy(ev);
+    ev_sites_.clear();
+    if (ev_sites_fork_) cudaEventDestroy(ev_sites_fork_);
+    ev_sites_fork_ = nullptr;
+    sites_ctx_.reset();
+    if (sites_stream_) cudaStreamDestroy(sites_stream_);
+    sites_stream_ = nullptr;
     ctx_.reset();  // the cuBLAS handle uses the stream
     if (stream_) cudaStreamDestroy(stream_);
     stream_ = nullptr;
@@ -866,9 +896,13 @@ class NetworkGpu final : public NetworkGpuBase {
     return q.stride[0] == 1 && q.stride[1] == 1;
   }
   bool overlap() const { return !dense() && opt_.overlap_upsamples; }
+  // The concat's site pass then reads the indices only, not the identity upsample's coords,
+  // which the main stream writes (a copy) while the sites stream runs ahead.
+  bool sites_ahead() const { return !dense() && opt_.sites_ahead && opt_.concat_sites_from_indices; }
   void set_site_count(scu::SiteCount c) {
     ctx_->site_count = c;
     if (side_ctx_) side_ctx_->site_count = c;
+    if (sites_ctx_) sites_ctx_->site_count = c;
   }
 
   // The capacity a count of n sites asks for at capped layer i, at most its bound.
@@ -1153,6 +1187,57 @@ class NetworkGpu final : public NetworkGpuBase {
                                out_coords, dense_width);
   }
 
+  // sites_ahead: every site pass of the backbone, in forward()'s order of site numbers, on the
+  // sites stream, forked from the main stream here (after the PFN, which writes the input's
+  // coords), an event after each for its products to wait on. Each pass reads the sites before
+  // it: block b's sparse conv those of block b - 1's (first_out_[b - 1]: every conv of a block
+  // has them), an upsample its block's, the concat the upsamples' indices. Nothing the main
+  // stream writes in this frame is read here.
+  void site_passes_ahead(const scu::DeviceSiteIndex* pillar_index) {
+    scu::Context& sc = *sites_ctx_;
+    SCATTERCONV_CUDA_CHECK(cudaEventRecord(ev_sites_fork_, stream_));
+    SCATTERCONV_CUDA_CHECK(cudaStreamWaitEvent(sites_stream_, ev_sites_fork_, 0));
+    int site = 0;
+    const Tensor* in = &input_;
+    for (size_t b = 0; b < blocks_.size(); ++b) {
+      const Layer& l = blocks_[b].front();
+      if (l.desc->kind != LayerKind::sparse_conv)
+        throw std::logic_error("CudaNetwork: sites_ahead needs each block's first conv to be its sparse conv");
+      scu::ConvOptions o;
+      o.input_index = b > 0 ? &block_index_[b - 1] : pillar_index;
+      o.output_index = &block_index_[b];
+      site_options(o, site);
+      scu::sparse_conv2d_sites(sc, *in, l.desc->out_channels, l.desc->params, first_out_[b], o);
+      site_seen_[size_t(site)] = first_out_[b].capacity;
+      SCATTERCONV_CUDA_CHECK(cudaEventRecord(ev_sites_[size_t(site++)], sites_stream_));
+      in = &first_out_[b];
+      const Layer& u = ups_w_[b];
+      if (identity_upsample(b)) {  // no pass; shaped as its submanifold conv will shape it, for the concat's capacity
+        ups_[b].shape(in->batch, in->height, in->width, u.desc->out_channels, in->capacity);
+        ups_[b].num_sites = in->num_sites;
+        continue;
+      }
+      scu::ConvOptions ou;
+      ou.input_index = &block_index_[b];
+      ou.output_index = &up_index_[b];
+      site_options(ou, site);
+      scu::sparse_conv_transpose2d_sites(sc, *in, u.desc->out_channels, u.desc->params, ups_[b], ou);
+      site_seen_[size_t(site)] = ups_[b].capacity;
+      SCATTERCONV_CUDA_CHECK(cudaEventRecord(ev_sites_[size_t(site++)], sites_stream_));
+    }
+    std::vector<const Tensor*> cat_in;
+    std::vector<const scu::DeviceSiteIndex*> cat_ix;
+    for (size_t b = 0; b < ups_.size(); ++b) {
+      cat_in.push_back(&ups_[b]);
+      cat_ix.push_back(identity_upsample(b) ? &block_index_[b] : &up_index_[b]);
+    }
+    scu::ConcatOptions co;
+    site_options(co, site);
+    scu::sparse_concat_sites(sc, cat_in, cat_, head_index_, cat_ix, co);
+    site_seen_[size_t(site)] = cat_.capacity;
+    SCATTERCONV_CUDA_CHECK(cudaEventRecord(ev_sites_[size_t(site)], sites_stream_));
+  }
+
   // Everything from the staged pillars to the candidates: what the graph holds.
   // pillar_index: the site index of input_ (the in-graph pillarizer's), or null for the
   // library to build one.
@@ -1194,7 +1279,9 @@ class NetworkGpu final : public NetworkGpuBase {
       head_rows = dense_cat_.pixels();
       head_count = dense_count_.data();
     } else {
+      const bool ahead = sites_ahead();
       pfn(input_.count.data(), input_.features.data(), input_.coords.data(), 0);
+      if (ahead) site_passes_ahead(pillar_index);  // after the PFN: it writes the input's coords
       const Tensor* in = &input_;
       Tensor* bufs[2] = {&a_, &b_};
       int which = 0, site = 0;
@@ -1203,16 +1290,27 @@ class NetworkGpu final : public NetworkGpuBase {
           const Layer& l = blocks_[b][li];
           // Overlapped upsamples read a block's output while the next block runs: it has a
           // buffer of its own then, not one of the two the next block's convs take in turn.
+          // With sites ahead, the sparse conv's output is the tensor its site pass shaped
+          // (first_out_: its coords are the sites stream's, not one of the two buffers the
+          // previous block's convs still take in turn).
           const bool last = li + 1 == blocks_[b].size();
-          Tensor& out = overlap() && last ? block_out_[b] : *bufs[which];
+          const bool sparse = l.desc->kind == LayerKind::sparse_conv;
+          Tensor& out = ahead && sparse ? first_out_[b] : overlap() && last ? block_out_[b] : *bufs[which];
           scu::ConvOptions o;
           o.relu = l.desc->relu;
-          if (l.desc->kind == LayerKind::sparse_conv) {
+          if (sparse) {
             o.input_index = b > 0 ? &block_index_[b - 1] : pillar_index;
             o.output_index = &block_index_[b];
             site_options(o, site);
-            scu::sparse_conv2d_into(ctx, *in, l.w.data(), l.b.data(), l.desc->out_channels, l.desc->params, out, o);
-            site_seen_[size_t(site++)] = out.capacity;
+            if (ahead) {
+              SCATTERCONV_CUDA_CHECK(cudaStreamWaitEvent(s, ev_sites_[size_t(site)], 0));
+              scu::sparse_conv2d_products(ctx, *in, l.w.data(), l.b.data(), l.desc->out_channels, l.desc->params,
+                                          out, o);
+            } else {
+              scu::sparse_conv2d_into(ctx, *in, l.w.data(), l.b.data(), l.desc->out_channels, l.desc->params, out, o);
+              site_seen_[size_t(site)] = out.capacity;
+            }
+            ++site;
           } else {
             scu::submanifold_conv2d_into(ctx, *in, block_index_[b], l.w.data(), l.b.data(), l.desc->out_channels,
                                          l.desc->params, out, o);
@@ -1236,9 +1334,16 @@ class NetworkGpu final : public NetworkGpuBase {
           o.input_index = &block_index_[b];
           o.output_index = &up_index_[b];
           site_options(o, site);
-          scu::sparse_conv_transpose2d_into(*up_ctx, *in, u.w.data(), u.b.data(), u.desc->out_channels,
-                                            u.desc->params, ups_[b], o);
-          site_seen_[size_t(site++)] = ups_[b].capacity;
+          if (ahead) {
+            SCATTERCONV_CUDA_CHECK(cudaStreamWaitEvent(up_ctx->stream(), ev_sites_[size_t(site)], 0));
+            scu::sparse_conv_transpose2d_products(*up_ctx, *in, u.w.data(), u.b.data(), u.desc->out_channels,
+                                                  u.desc->params, ups_[b], o);
+          } else {
+            scu::sparse_conv_transpose2d_into(*up_ctx, *in, u.w.data(), u.b.data(), u.desc->out_channels,
+                                              u.desc->params, ups_[b], o);
+            site_seen_[size_t(site)] = ups_[b].capacity;
+          }
+          ++site;
         }
       }
       if (overlap()) {  // join before the concat
@@ -1251,10 +1356,16 @@ class NetworkGpu final : public NetworkGpuBase {
         cat_in.push_back(&ups_[b]);
         cat_ix.push_back(identity_upsample(b) ? &block_index_[b] : &up_index_[b]);
       }
-      scu::ConcatOptions co;
-      site_options(co, site);
-      scu::sparse_concat_into(ctx, cat_in, cat_, &head_index_, cat_ix, co);
-      site_seen_[size_t(site++)] = cat_.capacity;
+      if (ahead) {  // the concat's sites are the sites stream's last pass: its wait joins the branch
+        SCATTERCONV_CUDA_CHECK(cudaStreamWaitEvent(s, ev_sites_[size_t(site)], 0));
+        scu::sparse_concat_features(ctx, cat_in, cat_, head_index_, cat_ix);
+      } else {
+        scu::ConcatOptions co;
+        site_options(co, site);
+        scu::sparse_concat_into(ctx, cat_in, cat_, &head_index_, cat_ix, co);
+        site_seen_[size_t(site)] = cat_.capacity;
+      }
+      ++site;
       head_in = cat_.features.data();
       head_rows = cat_.rows();
       head_count = cat_.count.data();
@@ -1423,6 +1534,11 @@ class NetworkGpu final : public NetworkGpuBase {
   std::unique_ptr<scu::Context> side_ctx_;
   cudaEvent_t ev_fork_[scu::detail::kMaxConcatInputs] = {};
   cudaEvent_t ev_join_ = nullptr;
+  // sites_ahead: the site passes' stream and Context, the fork, an event after each pass
+  cudaStream_t sites_stream_ = nullptr;
+  std::unique_ptr<scu::Context> sites_ctx_;
+  cudaEvent_t ev_sites_fork_ = nullptr;
+  std::vector<cudaEvent_t> ev_sites_;
   bool mid_recorded_ = false;
   cudaGraphExec_t graph_exec_ = nullptr;
   std::unique_ptr<gpu::PillarizerCuda> pillarizer_;  // PillarizerMode::thrust, made at first use
@@ -1467,6 +1583,7 @@ class NetworkGpu final : public NetworkGpuBase {
   // sparse maps (block_out_: each block's output, with overlap_upsamples)
   Tensor input_, a_, b_, cat_;
   std::vector<Tensor> block_out_;
+  std::vector<Tensor> first_out_;  // sites_ahead: each block's sparse conv's output
   std::vector<Tensor> ups_;
   std::vector<scu::DeviceSiteIndex> block_index_, up_index_;
   scu::DeviceSiteIndex head_index_;

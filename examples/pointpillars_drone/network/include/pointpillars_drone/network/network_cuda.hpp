@@ -94,6 +94,16 @@ struct CudaNetworkOptions {
   // kernel per upsample, then the scan (three launches more a frame). The same sites either
   // way, so the same outputs.
   bool concat_sites_from_indices = true;
+  // Sparse backbone: every site pass (each block's sparse conv, each upsample of stride > 1,
+  // the concat) on a stream of its own (its own Context), forked before the PFN, while the
+  // products run on the main stream, each waiting only for its own layer's sites (in the
+  // graph: a branch; the library's *_sites / *_products halves, docs/cuda.md). A site pass
+  // needs the sites before it, not the features, so the passes leave the chain of convs. The
+  // same kernels on the same data: the same outputs. Takes effect with
+  // concat_sites_from_indices (the concat's pass then reads indices only). Measured on an H200
+  // (docs/network.md, run 11): fp16 network 0.381 -> 0.365 ms, fp32 0.956 -> 0.951; false runs
+  // every pass in the chain of kernels (benchmark mode "sparse graph, site passes in line").
+  bool sites_ahead = true;
   int device = 0;  // CUDA device ordinal
 };
 
