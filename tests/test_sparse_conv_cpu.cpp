@@ -157,6 +157,31 @@ TEST_CASE("sparse_conv_transpose2d matches the direct reference on random config
   run_random<double>(Op::transposed, 60);
 }
 
+TEST_CASE("the scatter engine's two paths (every tap, only the reaching taps) match the reference") {
+  // scatter_engine.hpp multiplies a block of 256 input rows for every tap when >= 95% of its
+  // (row, tap) pairs reach an active output, else only the reaching pairs, tap by tap. These
+  // configurations keep every block on one side of that line, whatever the seed:
+  Rng rng(testing::test_seed() + 7);
+  auto conv = [](int h, int w, Conv2dParams p, double density) {
+    Config c{};
+    c.batch = 2, c.height = h, c.width = w, c.cin = 24, c.cout = 40;
+    c.params = p, c.density = density, c.relu = true, c.bias = true;
+    return c;
+  };
+  SECTION("every tap: a 1x3 submanifold conv on a dense 40 x 200 grid (reach 598 / 600 a row)") {
+    check_config<float>(rng, Op::submanifold, conv(40, 200, {{1, 3}, {1, 1}, {0, 1}, {1, 1}}, 1.0));
+    check_config<double>(rng, Op::submanifold, conv(40, 200, {{1, 3}, {1, 1}, {0, 1}, {1, 1}}, 1.0));
+  }
+  SECTION("reaching taps: a 3x3 stride-2 conv on a dense grid (reach ~1/4)") {
+    check_config<float>(rng, Op::sparse, conv(40, 60, {{3, 3}, {2, 2}, {1, 1}, {1, 1}}, 1.0));
+    check_config<double>(rng, Op::sparse, conv(40, 60, {{3, 3}, {2, 2}, {1, 1}, {1, 1}}, 1.0));
+  }
+  SECTION("reaching taps: a 3x3 submanifold conv at density 0.2 (reach ~0.3)") {
+    check_config<float>(rng, Op::submanifold, conv(60, 60, {{3, 3}, {1, 1}, {1, 1}, {1, 1}}, 0.2));
+    check_config<double>(rng, Op::submanifold, conv(60, 60, {{3, 3}, {1, 1}, {1, 1}, {1, 1}}, 0.2));
+  }
+}
+
 TEST_CASE("transposed convolution with kernel == stride reaches disjoint outputs") {
   // PointPillars' upsampling: every input site owns a k x k block of the output.
   Rng rng(testing::test_seed());

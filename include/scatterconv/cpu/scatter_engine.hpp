@@ -4,11 +4,16 @@
 //   P[N x (K Cout)] = X[N x Cin] * Wp[Cin x (K Cout)],  Wp[c, t Cout + o] = W[t, c, o]
 //   for each tap t (in order), for each input row r: out[index(target(r, t))] += P[r, t]
 //
+// A block of rows whose taps mostly miss the active outputs (a strided conv's off-lattice taps,
+// a submanifold conv's empty neighbours) computes instead, per tap, only the products that
+// reach an active output: P_t[rows reaching] = X[rows reaching] * W[t].
+//
 // Within one tap, different inputs reach different outputs (tap_geometry.hpp), so the rows of a
 // tap are scattered in parallel without atomics, and every output sums its contributions in
-// tap order: the result does not depend on the thread count.
+// an order fixed by the problem: the result does not depend on the thread count.
 #pragma once
 
+#include <Eigen/Core>
 #include <algorithm>
 #include <cstdint>
 #include <cstring>
@@ -46,23 +51,34 @@ inline int64_t lower_bound_site(const int32_t* coords, int64_t n, int64_t key, i
 //
 // Each thread owns a contiguous range of output rows. It visits the band of input rows whose
 // taps can reach that range (found by binary search: both lists are raster ordered), widened
-// to whole chunks of kScatterChunk rows counted from row 0. For each chunk it computes the
-// chunk's products (they stay in cache) and adds, tap by tap, those that land in its own rows.
-// No two threads write one row and no barrier is needed; a chunk on the border of two bands is
-// computed by both. Every output sums its contributions in (chunk, tap) order, and chunks are
-// fixed by the problem, so the bits do not depend on the thread count.
+// to whole blocks of kScatterBlock rows counted from row 0. For each block it looks up every
+// (row, tap) pair's output row once. Where most pairs reach an active output, it computes each
+// kScatterChunk of the block's products for all taps in one GEMM (they stay in cache) and adds,
+// tap by tap, those that land in its own rows; where few do (kCompactBelow), it gathers, tap by
+// tap, the rows whose tap reaches an active output, multiplies them by that tap's weight alone
+// and adds the products that land in its own rows. No two threads write one row and no barrier
+// is needed; a block on the border of two bands is computed by both. Every output sums its
+// contributions in an order fixed by the problem (block, then chunk and tap, or tap), and the
+// path of each block depends on the block alone, so the bits do not depend on the thread count.
 template <class T>
 void scatter_conv(const SparseTensor<T>& input, const T* weight, const T* bias, int cout,
                   const TapGeometry& geometry, const SiteIndex& out_index,
                   const int32_t* out_coords, bool relu, T* out, Workspace<T>& ws) {
+  using scatterconv::detail::kCompactBelow;
+  using scatterconv::detail::kScatterBlock;
   using scatterconv::detail::kScatterChunk;
+  using Mat = Eigen::Matrix<T, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+  using Strided = Eigen::Map<const Mat, 0, Eigen::OuterStride<>>;
   const int taps = geometry.taps(), cin = input.channels;
   const int64_t n_in = input.num_sites(), n_out = out_index.num_sites();
   const int64_t cols = int64_t(taps) * cout;
   if (n_in > 0) pack_weight(weight, taps, cin, cout, ws.packed_weight);
   // Few sites do not pay for waking a second thread.
   const int threads = n_in * cols * cin < (int64_t(1) << 18) ? 1 : scatterconv::detail::max_threads();
-  ws.products.resize(size_t(threads) * size_t(kScatterChunk * cols));
+  const size_t product_slot = size_t(std::max(kScatterChunk * cols, kScatterBlock * int64_t(cout)));
+  ws.products.resize(size_t(threads) * product_slot);
+  ws.gathered.resize(size_t(threads) * size_t(kScatterBlock * cin));
+  ws.targets.resize(size_t(threads) * size_t(kScatterBlock * taps));
   const T* x = input.features.data();
   const T* packed = ws.packed_weight.data();
   const int32_t* coords = input.coords.data();
@@ -73,7 +89,9 @@ void scatter_conv(const SparseTensor<T>& input, const T* weight, const T* bias, 
     team = omp_get_num_threads();
     me = omp_get_thread_num();
 #endif
-    T* products = ws.products.data() + size_t(me) * size_t(kScatterChunk * cols);
+    T* products = ws.products.data() + size_t(me) * product_slot;
+    T* gathered = ws.gathered.data() + size_t(me) * size_t(kScatterBlock * cin);
+    int64_t* targets = ws.targets.data() + size_t(me) * size_t(kScatterBlock * taps);
     const int64_t o0 = n_out * me / team, o1 = n_out * (me + 1) / team;
     for (int64_t r = o0; r < o1; ++r)
       for (int o = 0; o < cout; ++o) out[r * cout + o] = bias ? bias[o] : T(0);
@@ -89,22 +107,47 @@ void scatter_conv(const SparseTensor<T>& input, const T* weight, const T* bias, 
           iy_hi >= h ? raster_key(out_coords[3 * (o1 - 1)] + 1, 0, 0, h, w)
                      : raster_key(out_coords[3 * (o1 - 1)], iy_hi + 1, 0, h, w),
           h, w);
-      for (int64_t c0 = r_lo / kScatterChunk * kScatterChunk; c0 < r_hi; c0 += kScatterChunk) {
-        const int64_t rows = std::min(kScatterChunk, n_in - c0);
-        chunk_products(x, c0, rows, cin, packed, cols, products);
-        for (int t = 0; t < taps; ++t) {
-          const int m = t / geometry.kernel_w, n = t % geometry.kernel_w;
-          for (int64_t r = c0; r < c0 + rows; ++r) {
+      auto add_row = [&](int64_t row, const T* src) {
+        if (row < o0 || row >= o1) return;  // inactive (-1), or another thread's row
+        T* dst = out + row * cout;
+        for (int o = 0; o < cout; ++o) dst[o] += src[o];
+      };
+      for (int64_t b0 = r_lo / kScatterBlock * kScatterBlock; b0 < r_hi; b0 += kScatterBlock) {
+        const int64_t block = std::min(kScatterBlock, n_in - b0);
+        int64_t reaching = 0;
+        for (int64_t r = b0; r < b0 + block; ++r)
+          for (int t = 0; t < taps; ++t) {
+            const int m = t / geometry.kernel_w, n = t % geometry.kernel_w;
             const int oy = geometry.target_y(coords[3 * r + 1], m);
-            if (oy < 0) continue;
-            const int ox = geometry.target_x(coords[3 * r + 2], n);
-            if (ox < 0) continue;
-            const int64_t row = out_index(coords[3 * r], oy, ox);
-            if (row < o0 || row >= o1) continue;  // inactive (-1), or another thread's row
-            T* dst = out + row * cout;
-            const T* src = products + (r - c0) * cols + int64_t(t) * cout;
-            for (int o = 0; o < cout; ++o) dst[o] += src[o];
+            const int ox = oy < 0 ? -1 : geometry.target_x(coords[3 * r + 2], n);
+            const int64_t row = ox < 0 ? -1 : out_index(coords[3 * r], oy, ox);
+            targets[(r - b0) * taps + t] = row;
+            reaching += row >= 0;
           }
+        if (double(reaching) < kCompactBelow * double(block * taps)) {
+          for (int t = 0; t < taps; ++t) {
+            int64_t k = 0;  // gathered rows of this tap
+            for (int64_t i = 0; i < block; ++i)
+              if (targets[i * taps + t] >= 0) {
+                std::memcpy(gathered + k * cin, x + (b0 + i) * cin, sizeof(T) * size_t(cin));
+                ++k;
+              }
+            if (k == 0) continue;
+            Eigen::Map<Mat>(products, k, cout).noalias() =
+                Eigen::Map<const Mat>(gathered, k, cin) *
+                Strided(packed + int64_t(t) * cout, cin, cout, Eigen::OuterStride<>(cols));
+            k = 0;
+            for (int64_t i = 0; i < block; ++i)
+              if (targets[i * taps + t] >= 0) add_row(targets[i * taps + t], products + cout * k++);
+          }
+          continue;
+        }
+        for (int64_t c0 = b0; c0 < b0 + block; c0 += kScatterChunk) {
+          const int64_t rows = std::min(kScatterChunk, b0 + block - c0);
+          chunk_products(x, c0, rows, cin, packed, cols, products);
+          for (int t = 0; t < taps; ++t)
+            for (int64_t r = c0; r < c0 + rows; ++r)
+              add_row(targets[(r - b0) * taps + t], products + (r - c0) * cols + int64_t(t) * cout);
         }
       }
     }

@@ -19,6 +19,17 @@ constexpr int64_t kGemmRowChunk = 256;
 // efficient GEMM.
 constexpr int64_t kScatterChunk = 64;
 
+// Rows per block of the scatter engine (a multiple of kScatterChunk). A block whose taps reach
+// active outputs for fewer than kCompactBelow of its (row, tap) pairs multiplies only those
+// pairs, tap by tap; the others take the chunked GEMM of all taps. On the detector's frames a
+// stride-2 conv reaches its output lattice with 25% of its pairs and the submanifold convs with
+// 65-85%; measured there (docs/benchmarks.md, session 17), compacting at 85% still paid, so only
+// blocks that reach nearly everything (a transposed conv with kernel == stride: 100%) keep the
+// one GEMM. Both are fixed by the problem, so the choice, like the chunks, never depends on the
+// thread count.
+constexpr int64_t kScatterBlock = 256;
+constexpr double kCompactBelow = 0.95;
+
 inline int max_threads() {
 #if defined(_OPENMP)
   return omp_get_max_threads();
