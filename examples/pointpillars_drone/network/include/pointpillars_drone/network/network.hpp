@@ -118,7 +118,11 @@ inline void check_tensors(const SafetensorsFile& file, const NetworkConfig& c) {
     if (t.dtype != dtype)
       throw WeightsError(where + ": tensor " + name + ": dtype " + t.dtype + ", but the file's dtype is " + dtype);
   }
-  for (const auto& [name, t] : file.tensors()) {
+  for (const auto& entry : file.tensors()) {
+    // Not a structured binding: a lambda capturing one is C++20 (clang says so; nvcc 11's
+    // front end may refuse it).
+    const std::string& name = entry.first;
+    const auto& t = entry.second;
     const bool known = std::any_of(expected.begin(), expected.end(), [&](const auto& e) { return e.first == name; });
     if (!known)
       throw WeightsError(where + ": tensor " + name + ": unexpected (shape " + shape_string(t.shape) +
