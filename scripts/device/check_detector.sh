@@ -2,7 +2,9 @@
 # On the device machine (the `run` tool), from the repository root, carrying .devdeps and
 # build-evaluator/eval_data.tgz (docs/status.md): the CUDA tests, the detector's frame time on the
 # 100 ms frames of a simulated test LAS file and on the synthetic frames (bundled weights), and
-# the fp32 / fp16 evaluation on the test dataset, in one call (about 250 s of wall time on an
+# the fp32 / fp16 evaluation on the test dataset, and, when build-evaluator/bench_frames.tgz is
+# carried too (prepare_verify.sh makes it), the frame time on bench_urban_pitched's frames
+# (~22,600 returns each: a full Avia frame's point count), in one call (about 250 s of wall time on an
 # H100 in session 4, when this was one command line):
 #
 #   bash scripts/device/check_detector.sh [WEIGHTS]
@@ -26,6 +28,12 @@ las=$(ls /tmp/ed/*/test/test_field_enter_late.las | head -1)
 {
   "$bench" --weights "$weights" --las "$las"; echo "rc=$?"
   "$bench" --weights "$weights"; echo "rc=$?"
+  if [ -f build-evaluator/bench_frames.tgz ]; then
+    mkdir -p /tmp/bf && tar xzf build-evaluator/bench_frames.tgz -C /tmp/bf
+    "$bench" --weights "$weights" --las /tmp/bf/test/bench_urban_pitched.las; echo "rc=$?"
+  else
+    echo "check_detector.sh: build-evaluator/bench_frames.tgz not carried: no full-frame run"
+  fi
 } > "$OUT/bench.log" 2>&1
 grep -E "^bench_detector_cuda:|^\||rc=" "$OUT/bench.log"
 EVAL_CUDA_BUILD=/tmp/cudabuild bash examples/pointpillars_drone/model_eval/device_eval.sh \

@@ -11,6 +11,10 @@
 #    are therefore what is measured;
 # 3. build-evaluator/eval_data.tgz: the held-out test dataset (scripts/eval_model.sh makes it with
 #    drone-twin, and scores the shipped weights on the CPU on the way: build-evaluator/eval/);
+# 4. build-evaluator/bench_frames.tgz: the 50 frames of examples/digital_twin/scenarios/
+#    bench_urban_pitched.json (a sensor pitched 30 deg down over the urban scene: ~22,600 returns
+#    a frame, the Avia's 24,000 rays less the few that hit nothing), for check_detector.sh's frame
+#    time at a full frame's point count (11 MB; carry it too);
 # and keeps .baseline out of `git status` (.git/info/exclude), since it travels by `carry`.
 # The three are ignored by git: a new checkout has none of them, so run this again there.
 set -euo pipefail
@@ -28,6 +32,15 @@ if ! ls -d $data/test_* > /dev/null 2>&1; then
 fi
 key=$(basename "$(ls -d $data/test_* | tail -1)")
 tar czf build-evaluator/eval_data.tgz -C $data "$key"
-du -sh .devdeps .baseline build-evaluator/eval_data.tgz
+frames=build-evaluator/bench_frames
+if [ ! -f $frames/test/bench_urban_pitched.las ]; then
+  cmake --build "${EVAL_BUILD:-build/release}" -j"$(nproc)" --target drone_twin > /dev/null
+  rm -rf $frames
+  "${EVAL_BUILD:-build/release}"/examples/digital_twin/drone-twin dataset $frames \
+    examples/digital_twin/scenarios/bench_urban_pitched.json --no-progress
+fi
+tar czf build-evaluator/bench_frames.tgz -C $frames test/bench_urban_pitched.las
+du -sh .devdeps .baseline build-evaluator/eval_data.tgz build-evaluator/bench_frames.tgz
 echo "prepare_verify.sh: ready; on the GPU machine (the device tool's run):"
 echo "  run(command=\"bash scripts/device/verify_tree.sh\", carry=[\".devdeps\", \"build-evaluator/eval_data.tgz\", \".baseline\"])"
+echo "  run(command=\"bash scripts/device/check_detector.sh\", carry=[\".devdeps\", \"build-evaluator/eval_data.tgz\", \"build-evaluator/bench_frames.tgz\"])"
