@@ -34,9 +34,11 @@ key=$(basename "$(ls -d $data/test_* | tail -1)")
 tar czf build-evaluator/eval_data.tgz -C $data "$key"
 frames=build-evaluator/bench_frames
 if [ ! -f $frames/test/bench_urban_pitched.las ]; then
-  cmake --build "${EVAL_BUILD:-build/release}" -j"$(nproc)" --target drone_twin > /dev/null
+  twin_build=${EVAL_BUILD:-build/release}
+  [ -f "$twin_build/CMakeCache.txt" ] || cmake -S . -B "$twin_build" -DCMAKE_BUILD_TYPE=Release > /dev/null
+  cmake --build "$twin_build" -j"$(nproc)" --target drone_twin > /dev/null
   rm -rf $frames
-  "${EVAL_BUILD:-build/release}"/examples/digital_twin/drone-twin dataset $frames \
+  "$twin_build"/examples/digital_twin/drone-twin dataset $frames \
     examples/digital_twin/scenarios/bench_urban_pitched.json --no-progress
 fi
 tar czf build-evaluator/bench_frames.tgz -C $frames test/bench_urban_pitched.las
