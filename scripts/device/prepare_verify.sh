@@ -37,7 +37,7 @@ if [ ! -f $frames/test/bench_urban_pitched.las ]; then
   twin_build=${EVAL_BUILD:-build/release}
   [ -f "$twin_build/CMakeCache.txt" ] || cmake -S . -B "$twin_build" -DCMAKE_BUILD_TYPE=Release > /dev/null
   cmake --build "$twin_build" -j"$(nproc)" --target drone_twin > /dev/null
-  rm -rf $frames
+  rm -rf $frames && mkdir -p "$(dirname $frames)"  # drone-twin makes one folder level, not its parents
   "$twin_build"/examples/digital_twin/drone-twin dataset $frames \
     examples/digital_twin/scenarios/bench_urban_pitched.json --no-progress
 fi
