@@ -68,7 +68,6 @@ void scatter_conv(const SparseTensor<T>& input, const T* weight, const T* bias, 
   using scatterconv::detail::kScatterBlock;
   using scatterconv::detail::kScatterChunk;
   using Mat = Eigen::Matrix<T, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
-  using Strided = Eigen::Map<const Mat, 0, Eigen::OuterStride<>>;
   const int taps = geometry.taps(), cin = input.channels;
   const int64_t n_in = input.num_sites(), n_out = out_index.num_sites();
   const int64_t cols = int64_t(taps) * cout;
@@ -117,10 +116,10 @@ void scatter_conv(const SparseTensor<T>& input, const T* weight, const T* bias, 
         int64_t reaching = 0;
         for (int64_t r = b0; r < b0 + block; ++r)
           for (int t = 0; t < taps; ++t) {
-            const int m = t / geometry.kernel_w, n = t % geometry.kernel_w;
-            const int oy = geometry.target_y(coords[3 * r + 1], m);
-            const int ox = oy < 0 ? -1 : geometry.target_x(coords[3 * r + 2], n);
-            const int64_t row = ox < 0 ? -1 : out_index(coords[3 * r], oy, ox);
+            int oy, ox;
+            const int64_t row = geometry.target(coords[3 * r + 1], coords[3 * r + 2], t, oy, ox)
+                                    ? out_index(coords[3 * r], oy, ox)
+                                    : -1;
             targets[(r - b0) * taps + t] = row;
             reaching += row >= 0;
           }
@@ -133,9 +132,10 @@ void scatter_conv(const SparseTensor<T>& input, const T* weight, const T* bias, 
                 ++k;
               }
             if (k == 0) continue;
+            // W[t] is a contiguous Cin x Cout slice of the HWIO weight.
             Eigen::Map<Mat>(products, k, cout).noalias() =
                 Eigen::Map<const Mat>(gathered, k, cin) *
-                Strided(packed + int64_t(t) * cout, cin, cout, Eigen::OuterStride<>(cols));
+                Eigen::Map<const Mat>(weight + int64_t(t) * cin * cout, cin, cout);
             k = 0;
             for (int64_t i = 0; i < block; ++i)
               if (targets[i * taps + t] >= 0) add_row(targets[i * taps + t], products + cout * k++);
